@@ -1,0 +1,52 @@
+"""fusionlab's own components, registered through the same hooks as any plugin.
+
+Targets are lazy ``"module:Class"`` strings: nothing below is imported until used.
+"""
+
+from __future__ import annotations
+
+from .hookspecs import Register, hookimpl
+
+
+@hookimpl
+def fusionlab_register_sources(register: Register) -> None:
+    register(
+        "synthetic-arm",
+        "fusionlab.sources.synthetic.source:SyntheticArmSource",
+        "Physics-based simulation of two IMUs on a two-segment arm, with ground truth.",
+    )
+    register(
+        "replay",
+        "fusionlab.sources.replay:ReplaySource",
+        "Recorded files: fusionlab .npz recordings and CSV/TSV with a column mapping.",
+    )
+
+
+@hookimpl
+def fusionlab_register_estimators(register: Register) -> None:
+    register(
+        "zhou-hu-kf",
+        "fusionlab.estimators.zhou_hu:ZhouHuKF",
+        "Zhou & Hu 2010 complementary (error-state) Kalman filter, gyro + accelerometer.",
+    )
+    register(
+        "strapdown",
+        "fusionlab.estimators.strapdown:Strapdown",
+        "Gyroscope integration from the initial orientation (first-order or exact update).",
+    )
+    for name, cls, text in (
+        ("ahrs-madgwick", "AhrsMadgwick", "Madgwick gradient-descent filter from ahrs, ENU adapter."),
+        ("ahrs-mahony", "AhrsMahony", "Mahony nonlinear complementary filter from ahrs, ENU adapter."),
+        ("ahrs-ekf", "AhrsEKF", "Extended Kalman filter from ahrs, ENU adapter."),
+        ("ahrs-complementary", "AhrsComplementary", "Complementary filter from ahrs, ENU adapter."),
+    ):
+        register(name, f"fusionlab.estimators.ahrs_filters:{cls}", text)
+
+
+@hookimpl
+def fusionlab_register_body_models(register: Register) -> None:
+    register(
+        "upper-limb",
+        "fusionlab.kinematics.upper_limb:UpperLimb",
+        "Two-segment arm, shoulder fixed (Zhou & Hu eqs. 18-20, erratum fixed).",
+    )

@@ -1,0 +1,84 @@
+"""The :class:`BodyModel` interface.
+
+A body model turns the world orientations of body-worn sensors into the world
+orientations of the segments they are on and the world positions of the joints.
+It first finds the fixed sensor-to-segment alignment from the samples during which
+the subject holds a declared starting pose (:meth:`BodyModel.calibrate`), then maps
+every sample (:meth:`BodyModel.solve` in batch; :meth:`BodyModel.start` /
+:meth:`BodyModel.update` online, with the same results).
+
+Quaternions are (w, x, y, z), frame-to-world; positions are metres in the world
+frame; rates are Hz.
+"""
+
+from __future__ import annotations
+
+import inspect
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class Pose:
+    """Output of a body model over N samples (or one sample, N dropped).
+
+    Attributes
+    ----------
+    segment_orientations:
+        segment name -> (N, 4) quaternion, segment frame to world.
+    joint_positions:
+        joint name -> (N, 3) metres, world frame.
+    """
+
+    segment_orientations: Mapping[str, FloatArray]
+    joint_positions: Mapping[str, FloatArray]
+
+
+class BodyModel(ABC):
+    """Base class of body models (see the module docstring)."""
+
+    #: Segment names, proximal first (for example ``("upper_arm", "forearm")``).
+    segments: ClassVar[tuple[str, ...]]
+    #: Joint names whose positions the model outputs (for example ``("elbow", "wrist")``).
+    joints: ClassVar[tuple[str, ...]]
+
+    @classmethod
+    def param_names(cls) -> list[str]:
+        return [p for p in inspect.signature(cls.__init__).parameters if p != "self"]
+
+    def get_params(self) -> dict[str, Any]:
+        return {name: getattr(self, name) for name in self.param_names()}
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"{type(self).__name__}({args})"
+
+    @abstractmethod
+    def calibrate(self, static_orientations: Mapping[str, FloatArray]) -> None:
+        """Find the sensor-to-segment alignment from the starting pose.
+
+        Parameters
+        ----------
+        static_orientations:
+            segment name -> (M, 4) estimated sensor orientations (sensor→world)
+            during the still period in the declared starting pose.
+        """
+
+    @abstractmethod
+    def solve(self, sensor_orientations: Mapping[str, FloatArray], *, rate: float) -> Pose:
+        """Map (N, 4) sensor orientations per segment to a :class:`Pose` over N samples."""
+
+    @abstractmethod
+    def start(self, rate: float) -> None:
+        """Begin an online run at ``rate`` Hz (after :meth:`calibrate`)."""
+
+    @abstractmethod
+    def update(self, sensor_orientations: Mapping[str, FloatArray]) -> Pose:
+        """Map one sample's (4,) sensor orientations to a one-sample :class:`Pose`."""
