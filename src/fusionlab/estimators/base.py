@@ -67,8 +67,9 @@ class Estimator(ABC):
 
     #: True if the estimator cannot run without magnetometer samples.
     requires_magnetometer: ClassVar[bool] = False
-    #: True if the estimator uses magnetometer samples when given (9D).
-    uses_magnetometer: ClassVar[bool] = False
+    #: True if the estimator uses magnetometer samples when given (9D). A class
+    #: default; an estimator with a 6D/9D switch sets it per instance in ``__init__``.
+    uses_magnetometer: bool = False
 
     rate_: float
     quaternion_: FloatArray
