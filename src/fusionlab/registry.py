@@ -112,6 +112,12 @@ class Registry:
             )
         self._components[component.kind][component.name] = component
 
+    def remove_plugin(self, plugin: str) -> None:
+        """Drop every component the plugin named ``plugin`` registered."""
+        for by_name in self._components.values():
+            for name in [n for n, c in by_name.items() if c.origin.plugin == plugin]:
+                del by_name[name]
+
     def components(self, kind: Kind | None = None) -> list[Component]:
         kinds = KINDS if kind is None else (kind,)
         return [c for k in kinds for c in sorted(self._components[k].values(), key=lambda c: c.name)]
@@ -207,16 +213,22 @@ def build_registry(
             continue
         origins[name] = origin
 
+    failed: set[str] = set()
     for kind in KINDS:
         caller = getattr(pm.hook, _HOOKS[kind])
-        for impl in reversed(caller.get_hookimpls()):  # registration order
+        for impl in caller.get_hookimpls():  # pluggy keeps registration order: built-ins first
+            if impl.plugin_name in failed:
+                continue
             origin = origins[impl.plugin_name]
             try:
                 impl.function(register=_make_register(registry, kind, origin))
             except Exception as exc:  # noqa: BLE001
                 if impl.plugin_name == "fusionlab.builtin":
                     raise
+                # all or nothing: a plugin whose hook fails contributes no component
+                registry.remove_plugin(impl.plugin_name)
                 registry.failed.append(_failure(origin, exc))
+                failed.add(impl.plugin_name)
     return registry
 
 

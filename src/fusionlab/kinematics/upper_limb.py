@@ -1,0 +1,315 @@
+"""Two-segment arm with a fixed shoulder (Zhou & Hu 2010, eqs. 18-20, erratum fixed).
+
+Each sensor is strapped to a segment with an unknown but fixed orientation
+offset (the *mount*): ``q_sensor = q_seg ⊗ q_mount``, all quaternions (w, x, y, z),
+frame→world (ENU). :meth:`UpperLimb.calibrate` finds ``q_mount`` from the still
+samples in the declared starting pose (:data:`fusionlab.kinematics.arm.STARTING_POSES`),
+where ``q_seg`` is known: ``q_mount = conj(q_seg0) ⊗ mean(q_sensor)``. Afterwards every
+sample maps to ``q_seg = q_sensor ⊗ conj(q_mount)`` and the joints follow from
+:func:`fusionlab.kinematics.arm.forward_kinematics` with the shoulder at the origin::
+
+    p_elbow = R_u [L_upper, 0, 0]^T
+    p_wrist = p_elbow + R_f [L_fore, 0, 0]^T
+
+The paper writes the lower-arm length in the elbow equation; the shoulder-to-elbow
+segment is the upper arm, so ``upper_arm_length`` places the elbow and
+``forearm_length`` only the wrist.
+
+Displacement limit (eq. 20, optional, ``limit_displacement=True``): between two
+neighbouring samples a segment is assumed to turn by at most ``θ``. A rotation by
+``θ`` moves a point at distance ``L`` from the rotation centre along a chord of
+length ``2 sin(θ/2) L`` (the paper's ``||R - R Rot(θ)|| ||p_0||``), so
+
+* the elbow step is limited to ``b_e = 2 sin(θ/2) L_upper``;
+* the wrist step is limited to ``b_w = 2 sin(θ/2) L_fore + |Δp_elbow|``, where
+  ``Δp_elbow`` is the elbow's *limited* step of the same sample.
+
+A step longer than its bound is shortened to the bound along its own direction.
+Steps are taken from the previous *limited* position, sample after sample, so once
+a joint has been held back it catches up at no more than the bound per sample.
+Only the joint positions are limited: the segment orientations in the output are
+never altered, so after a clamp the joints are no longer exactly
+``forward_kinematics`` of the output orientations (and the elbow–wrist distance can
+differ from ``forearm_length``) until the limited positions have caught up.
+
+The bound per sample is ``θ = max_step_angle_deg · reference_rate / rate`` (10° per
+sample at 25 Hz with the defaults, 2.5° at 100 Hz: the same angular speed, 250 °/s),
+capped at 180°, where the chord reaches the segment's diameter and the limit can no
+longer bind.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .. import quaternion as quat
+from ..errors import InputDataError, ParameterError
+from .arm import JOINTS, SEGMENTS, STARTING_POSES, FloatArray, forward_kinematics
+from .base import BodyModel, Pose
+
+_Vec = tuple[float, float, float]
+
+
+def _positive_float(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"{name} must be a number, got {value!r}")
+    if not (math.isfinite(value) and value > 0):
+        raise ParameterError(f"{name} must be a positive finite number, got {value!r}")
+    return float(value)
+
+
+def _limit_step(
+    prev_elbow: _Vec, prev_wrist: _Vec, elbow: _Vec, wrist: _Vec, bound_e: float, bound_f: float
+) -> tuple[_Vec, _Vec]:
+    """One sample of the eq. 20 limit (pure Python floats, shared by batch and online)."""
+    de = [elbow[i] - prev_elbow[i] for i in range(3)]
+    ne = math.sqrt(de[0] * de[0] + de[1] * de[1] + de[2] * de[2])
+    if ne > bound_e:
+        s = bound_e / ne
+        de = [d * s for d in de]
+        ne = bound_e
+    new_elbow = (prev_elbow[0] + de[0], prev_elbow[1] + de[1], prev_elbow[2] + de[2])
+    bound_w = bound_f + ne
+    dw = [wrist[i] - prev_wrist[i] for i in range(3)]
+    nw = math.sqrt(dw[0] * dw[0] + dw[1] * dw[1] + dw[2] * dw[2])
+    if nw > bound_w:
+        s = bound_w / nw
+        dw = [d * s for d in dw]
+    new_wrist = (prev_wrist[0] + dw[0], prev_wrist[1] + dw[1], prev_wrist[2] + dw[2])
+    return new_elbow, new_wrist
+
+
+class UpperLimb(BodyModel):
+    """Upper arm and forearm, shoulder fixed at the world origin.
+
+    See the module docstring for the equations. Zhou & Hu, "Reducing drifts in the
+    inertial measurements of wrist and elbow positions", IEEE Trans. Instrum. Meas.
+    59(3), 2010.
+
+    Parameters
+    ----------
+    upper_arm_length:
+        Shoulder-to-elbow length, metres (> 0). Default 0.30.
+    forearm_length:
+        Elbow-to-wrist-centre length, metres (> 0). Default 0.25.
+    starting_pose:
+        Key of :data:`fusionlab.kinematics.arm.STARTING_POSES`: the pose held during
+        the still period that :meth:`calibrate` sees. Default ``"paper"`` (upper arm
+        hanging, elbow at 90°, forearm forward).
+    limit_displacement:
+        Apply the eq. 20 per-sample displacement limit to the joint positions.
+        Default ``False``.
+    max_step_angle_deg:
+        Largest turn of a segment between two samples at ``reference_rate``,
+        degrees, in (0, 180]. Default 10.
+    reference_rate:
+        Sample rate, Hz, at which ``max_step_angle_deg`` applies; the bound scales
+        as ``reference_rate / rate``. Default 25 (the paper's rate).
+
+    Attributes
+    ----------
+    alignment_:
+        segment name -> (4,) mount quaternion ``q_mount`` (sensor frame→segment
+        frame, ``q_sensor = q_seg ⊗ q_mount``), set by :meth:`calibrate`.
+    """
+
+    segments = SEGMENTS
+    joints = JOINTS
+
+    alignment_: dict[str, FloatArray]
+
+    def __init__(
+        self,
+        upper_arm_length: float = 0.30,
+        forearm_length: float = 0.25,
+        starting_pose: str = "paper",
+        limit_displacement: bool = False,
+        max_step_angle_deg: float = 10.0,
+        reference_rate: float = 25.0,
+    ):
+        _positive_float("upper_arm_length", upper_arm_length)
+        _positive_float("forearm_length", forearm_length)
+        if starting_pose not in STARTING_POSES:
+            known = ", ".join(repr(k) for k in STARTING_POSES)
+            raise ParameterError(f"starting_pose must be one of {known}, got {starting_pose!r}")
+        if not isinstance(limit_displacement, (bool, np.bool_)):
+            raise ParameterError(
+                f"limit_displacement must be true or false, got {limit_displacement!r}"
+            )
+        if _positive_float("max_step_angle_deg", max_step_angle_deg) > 180.0:
+            raise ParameterError(
+                f"max_step_angle_deg must be in (0, 180], got {max_step_angle_deg!r}"
+            )
+        _positive_float("reference_rate", reference_rate)
+        self.upper_arm_length = upper_arm_length
+        self.forearm_length = forearm_length
+        self.starting_pose = starting_pose
+        self.limit_displacement = limit_displacement
+        self.max_step_angle_deg = max_step_angle_deg
+        self.reference_rate = reference_rate
+
+    # -- helpers ------------------------------------------------------------------
+
+    def step_angle(self, rate: float) -> float:
+        """Per-sample turn bound θ at ``rate`` Hz, radians (capped at π)."""
+        rate = self._check_rate(rate)
+        deg = min(self.max_step_angle_deg * self.reference_rate / rate, 180.0)
+        return math.radians(deg)
+
+    def step_bounds(self, rate: float) -> tuple[float, float]:
+        """Chord bounds ``(2 sin(θ/2) L_upper, 2 sin(θ/2) L_fore)``, metres per sample."""
+        chord = 2.0 * math.sin(0.5 * self.step_angle(rate))
+        return chord * float(self.upper_arm_length), chord * float(self.forearm_length)
+
+    def starting_orientations(self) -> dict[str, FloatArray]:
+        """segment name -> (4,) segment→world orientation in the declared starting pose.
+
+        The reference the Euler-angle metrics are taken from
+        (:func:`fusionlab.metrics.evaluate_arm`).
+        """
+        return {s: np.array(q, dtype=float) for s, q in STARTING_POSES[self.starting_pose].items()}
+
+    @staticmethod
+    def _check_rate(rate: float) -> float:
+        if isinstance(rate, bool) or not isinstance(rate, (int, float, np.floating, np.integer)):
+            raise InputDataError(f"rate must be a positive number of Hz, got {rate!r}")
+        if not (math.isfinite(rate) and rate > 0):
+            raise InputDataError(f"rate must be a positive number of Hz, got {rate!r}")
+        return float(rate)
+
+    def _check_calibrated(self, method: str) -> None:
+        if not hasattr(self, "alignment_"):
+            raise RuntimeError(
+                f"{type(self).__name__}.{method} called before calibrate(static_orientations)"
+            )
+
+    @staticmethod
+    def _segment_array(
+        orientations: Mapping[str, ArrayLike], segment: str, what: str, single: bool
+    ) -> FloatArray:
+        if segment not in orientations:
+            have = ", ".join(repr(k) for k in orientations) or "none"
+            raise InputDataError(
+                f"{what} has no orientations for segment {segment!r} (got {have})",
+                hint="key sensor orientations by segment name: 'upper_arm', 'forearm'",
+            )
+        arr = np.asarray(orientations[segment], dtype=float)
+        ok = arr.shape == (4,) if single else (arr.ndim == 2 and arr.shape[1] == 4)
+        if not ok:
+            shape = "(4,)" if single else "(N, 4)"
+            raise InputDataError(f"{what}[{segment!r}] must have shape {shape}, got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise InputDataError(f"{what}[{segment!r}] has non-finite values")
+        if np.any(np.linalg.norm(arr, axis=-1) == 0.0):
+            raise InputDataError(f"{what}[{segment!r}] has a zero quaternion")
+        return quat.normalize(arr)
+
+    def _segments_from_sensors(self, q_sensor: Mapping[str, FloatArray]) -> dict[str, FloatArray]:
+        return {
+            s: quat.multiply(q_sensor[s], quat.conjugate(self.alignment_[s])) for s in self.segments
+        }
+
+    # -- calibration --------------------------------------------------------------
+
+    def calibrate(self, static_orientations: Mapping[str, ArrayLike]) -> None:
+        """Find each sensor's mount from the still samples in the starting pose.
+
+        Parameters
+        ----------
+        static_orientations:
+            segment name -> (M, 4) estimated sensor orientations (sensor→world,
+            w first) over the still period, M ≥ 1. The chordal mean over the M
+            samples is used.
+        """
+        pose0 = STARTING_POSES[self.starting_pose]
+        alignment: dict[str, FloatArray] = {}
+        for s in self.segments:
+            q = self._segment_array(static_orientations, s, "static_orientations", single=False)
+            if q.shape[0] == 0:
+                raise InputDataError(f"static_orientations[{s!r}] has no samples")
+            alignment[s] = quat.canonical(quat.multiply(quat.conjugate(pose0[s]), quat.mean(q)))
+        self.alignment_ = alignment
+
+    # -- batch --------------------------------------------------------------------
+
+    def solve(self, sensor_orientations: Mapping[str, ArrayLike], *, rate: float) -> Pose:
+        """Segment orientations and joint positions over N samples.
+
+        Parameters
+        ----------
+        sensor_orientations:
+            segment name (``"upper_arm"``, ``"forearm"``) -> (N, 4) sensor→world
+            quaternions. Other keys are ignored.
+        rate:
+            Sample rate, Hz (sets the displacement limit).
+
+        Returns
+        -------
+        :class:`Pose` with ``segment_orientations`` (N, 4) per segment and
+        ``joint_positions`` ``"elbow"``, ``"wrist"`` (N, 3), metres, world frame.
+        """
+        self._check_calibrated("solve")
+        rate = self._check_rate(rate)
+        q_sensor = {
+            s: self._segment_array(sensor_orientations, s, "sensor_orientations", single=False)
+            for s in self.segments
+        }
+        n = {s: q.shape[0] for s, q in q_sensor.items()}
+        if len(set(n.values())) != 1:
+            raise InputDataError(f"sensor_orientations have different sample counts {n}")
+        q_seg = self._segments_from_sensors(q_sensor)
+        elbow, wrist = forward_kinematics(
+            q_seg["upper_arm"], q_seg["forearm"], self.upper_arm_length, self.forearm_length
+        )
+        if self.limit_displacement and elbow.shape[0] > 1:
+            bound_e, bound_f = self.step_bounds(rate)
+            e_raw = elbow.tolist()
+            w_raw = wrist.tolist()
+            e_prev, w_prev = tuple(e_raw[0]), tuple(w_raw[0])
+            for k in range(1, len(e_raw)):
+                e_prev, w_prev = _limit_step(
+                    e_prev, w_prev, tuple(e_raw[k]), tuple(w_raw[k]), bound_e, bound_f
+                )
+                elbow[k] = e_prev
+                wrist[k] = w_prev
+        return Pose(segment_orientations=q_seg, joint_positions={"elbow": elbow, "wrist": wrist})
+
+    # -- online -------------------------------------------------------------------
+
+    def start(self, rate: float) -> None:
+        """Begin an online run at ``rate`` Hz (after :meth:`calibrate`)."""
+        self._check_calibrated("start")
+        self.rate_ = self._check_rate(rate)
+        self._bounds = self.step_bounds(self.rate_)
+        self._prev: tuple[_Vec, _Vec] | None = None
+
+    def update(self, sensor_orientations: Mapping[str, ArrayLike]) -> Pose:
+        """One sample: segment name -> (4,) sensor→world quaternion.
+
+        Returns a one-sample :class:`Pose` ((4,) orientations, (3,) positions), equal
+        to the corresponding row of :meth:`solve` over the same samples.
+        """
+        self._check_calibrated("update")
+        if not hasattr(self, "_bounds"):
+            raise RuntimeError(f"{type(self).__name__}.update called before start(rate)")
+        q_sensor = {
+            s: self._segment_array(sensor_orientations, s, "sensor_orientations", single=True)
+            for s in self.segments
+        }
+        q_seg = self._segments_from_sensors(q_sensor)
+        elbow, wrist = forward_kinematics(
+            q_seg["upper_arm"], q_seg["forearm"], self.upper_arm_length, self.forearm_length
+        )
+        e: _Vec = (float(elbow[0]), float(elbow[1]), float(elbow[2]))
+        w: _Vec = (float(wrist[0]), float(wrist[1]), float(wrist[2]))
+        if self.limit_displacement and self._prev is not None:
+            e, w = _limit_step(self._prev[0], self._prev[1], e, w, *self._bounds)
+        self._prev = (e, w)
+        return Pose(
+            segment_orientations=q_seg,
+            joint_positions={"elbow": np.array(e), "wrist": np.array(w)},
+        )

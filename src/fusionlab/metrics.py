@@ -1,0 +1,575 @@
+"""Error metrics of orientation and joint-position estimates against ground truth.
+
+Plain numpy functions over (N, 4) quaternions (w, x, y, z, frame→world) and (N, 3)
+positions (metres, world frame). Every reducing function takes an optional (N,)
+boolean ``mask`` of the samples to use; a reduction over no samples is NaN.
+Per-sample angles are radians; :func:`evaluate_arm` and
+:func:`evaluate_orientations` report degrees.
+
+Orientation errors follow the BROAD benchmark (Laidig et al., Data 6(7), 2021): with
+``q_err = q_est ⊗ conj(q_ref)`` (the error rotation expressed in the world frame),
+
+* total angle ``2 acos |w|``,
+* heading (about world vertical) ``2 atan |z / w|``,
+* inclination ``2 acos sqrt(w² + z²)``, which ignores any heading offset and so is
+  the fair measure for 6D (magnetometer-free) filters.
+
+Euler-angle errors compare the aerospace ZYX angles (roll about x, pitch about y,
+yaw about z; :func:`fusionlab.quaternion.to_euler_zyx`) of estimate and truth,
+each taken relative to a reference orientation (see :func:`euler_angle_errors`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import quaternion as quat
+from .errors import InputDataError
+
+if TYPE_CHECKING:
+    from .kinematics.base import Pose
+    from .recording import GroundTruth
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+SEGMENT_TARGETS: tuple[str, ...] = ("upper_arm", "forearm")
+JOINT_TARGETS: tuple[str, ...] = ("elbow", "wrist")
+
+
+# -- helpers -------------------------------------------------------------------------
+
+
+def _mask(mask: ArrayLike | None, n: int) -> BoolArray:
+    if mask is None:
+        return np.ones(n, dtype=bool)
+    m = np.asarray(mask)
+    if m.shape != (n,) or m.dtype != bool:
+        raise InputDataError(
+            f"mask must be a boolean array of shape ({n},), got {m.dtype} {m.shape}"
+        )
+    return m
+
+
+def _quats(name: str, q: ArrayLike) -> FloatArray:
+    arr = np.asarray(q, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 4:
+        raise InputDataError(f"{name} must have shape (N, 4), got {arr.shape}")
+    return arr
+
+
+def _vectors(name: str, p: ArrayLike) -> FloatArray:
+    arr = np.asarray(p, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise InputDataError(f"{name} must have shape (N, 3), got {arr.shape}")
+    return arr
+
+
+def _same_length(**arrays: np.ndarray) -> int:
+    lengths = {k: a.shape[0] for k, a in arrays.items()}
+    if len(set(lengths.values())) != 1:
+        raise InputDataError(f"arrays have different sample counts {lengths}")
+    return next(iter(lengths.values()))
+
+
+def rms(x: ArrayLike, mask: ArrayLike | None = None) -> float | FloatArray:
+    """Root mean square over samples (axis 0) of ``x`` (N,) or (N, k).
+
+    Returns a float for (N,) input, a (k,) array for (N, k); NaN over no samples.
+    """
+    a = np.asarray(x, dtype=float)
+    m = _mask(mask, a.shape[0])
+    sel = a[m]
+    if sel.shape[0] == 0:
+        out = np.full(a.shape[1:], np.nan)
+    else:
+        out = np.sqrt(np.mean(sel**2, axis=0))
+    return float(out) if out.ndim == 0 else out
+
+
+def slope(t: ArrayLike, y: ArrayLike, mask: ArrayLike | None = None) -> float:
+    """Least-squares slope of ``y`` (N,) against time ``t`` (N,), units of y per second.
+
+    NaN with fewer than two samples or when the selected times are all equal.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.shape != y.shape or t.ndim != 1:
+        raise InputDataError(
+            f"time and values must both have shape (N,), got {t.shape} and {y.shape}"
+        )
+    m = _mask(mask, t.shape[0])
+    ts, ys = t[m], y[m]
+    if ts.shape[0] < 2:
+        return float("nan")
+    tc = ts - ts.mean()
+    denom = float(np.dot(tc, tc))
+    if denom == 0.0:
+        return float("nan")
+    return float(np.dot(tc, ys - ys.mean()) / denom)
+
+
+# -- orientation: BROAD --------------------------------------------------------------
+
+
+def error_quaternion(q_est: ArrayLike, q_ref: ArrayLike) -> FloatArray:
+    """``q_est ⊗ conj(q_ref)`` (N, 4), normalised: the error rotation in the world frame."""
+    e = _quats("q_est", q_est)
+    r = _quats("q_ref", q_ref)
+    _same_length(q_est=e, q_ref=r)
+    return quat.normalize(quat.multiply(quat.normalize(e), quat.conjugate(quat.normalize(r))))
+
+
+def total_angle_error(q_est: ArrayLike, q_ref: ArrayLike) -> FloatArray:
+    """Per-sample total rotation angle of the error, ``2 acos |w|``, rad in [0, π]."""
+    w = error_quaternion(q_est, q_ref)[:, 0]
+    return 2.0 * np.arccos(np.clip(np.abs(w), 0.0, 1.0))
+
+
+def heading_error(q_est: ArrayLike, q_ref: ArrayLike) -> FloatArray:
+    """Per-sample heading error ``2 atan |z / w|`` (about world vertical), rad in [0, π]."""
+    q = error_quaternion(q_est, q_ref)
+    return 2.0 * np.arctan2(np.abs(q[:, 3]), np.abs(q[:, 0]))
+
+
+def inclination_error(q_est: ArrayLike, q_ref: ArrayLike) -> FloatArray:
+    """Per-sample inclination error ``2 acos sqrt(w² + z²)``, rad in [0, π]."""
+    q = error_quaternion(q_est, q_ref)
+    c = np.sqrt(q[:, 0] ** 2 + q[:, 3] ** 2)
+    return 2.0 * np.arccos(np.clip(c, 0.0, 1.0))
+
+
+def rms_total_angle_error(
+    q_est: ArrayLike, q_ref: ArrayLike, mask: ArrayLike | None = None
+) -> float:
+    """RMS of :func:`total_angle_error` over the masked samples, rad."""
+    return float(rms(total_angle_error(q_est, q_ref), mask))
+
+
+def rms_heading_error(
+    q_est: ArrayLike, q_ref: ArrayLike, mask: ArrayLike | None = None
+) -> float:
+    """RMS of :func:`heading_error` over the masked samples, rad."""
+    return float(rms(heading_error(q_est, q_ref), mask))
+
+
+def rms_inclination_error(
+    q_est: ArrayLike, q_ref: ArrayLike, mask: ArrayLike | None = None
+) -> float:
+    """RMS of :func:`inclination_error` over the masked samples, rad."""
+    return float(rms(inclination_error(q_est, q_ref), mask))
+
+
+# -- orientation: Euler angles ---------------------------------------------------------
+
+
+def wrap_angle(a: ArrayLike) -> FloatArray:
+    """Wrap angles (rad) to (−π, π]."""
+    a = np.asarray(a, dtype=float)
+    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+
+def euler_angles(q: ArrayLike, q_ref0: ArrayLike = quat.IDENTITY) -> FloatArray:
+    """Unwrapped ZYX Euler angles (N, 3) = (roll, pitch, yaw), rad, of ``q ⊗ conj(q_ref0)``.
+
+    ``q ⊗ conj(q_ref0)`` is the rotation, in world axes, from the reference
+    orientation ``q_ref0`` (4,) to ``q``. Each column is unwrapped along time
+    (:func:`numpy.unwrap`), so a yaw passing ±180° continues past it.
+    """
+    q = _quats("q", q)
+    r = quat.normalize(np.asarray(q_ref0, dtype=float))
+    if r.shape != (4,):
+        raise InputDataError(f"q_ref0 must have shape (4,), got {r.shape}")
+    ang = quat.to_euler_zyx(quat.multiply(quat.normalize(q), quat.conjugate(r)))
+    return np.unwrap(ang, axis=0) if ang.shape[0] else ang
+
+
+def euler_angle_errors(
+    q_est: ArrayLike, q_ref: ArrayLike, q_ref0: ArrayLike = quat.IDENTITY
+) -> FloatArray:
+    """Per-sample ZYX Euler-angle errors (N, 3), rad in (−π, π], columns about x, y, z.
+
+    Both orientations are first expressed relative to the reference orientation
+    ``q_ref0`` (``q ⊗ conj(q_ref0)``, see :func:`euler_angles`); the difference of the
+    unwrapped angles, estimate minus truth, is wrapped to (−π, π].
+
+    Why a reference orientation: ZYX angles are singular at pitch ±90° (gimbal lock),
+    where roll and yaw are individually undefined and a tiny orientation error can
+    show up as a large, opposite roll and yaw error. In the paper's starting pose the
+    hanging upper arm's frame (x along the segment, pointing down) is exactly a 90°
+    pitch from the world frame, so its absolute Euler angles sit on the singularity.
+    Relative to its declared starting-pose orientation the same arm starts at
+    (0, 0, 0), far from it; the scenario runner passes that orientation per segment.
+    (A movement whose relative pitch reaches ±90° meets the singularity again; the
+    BROAD angles, which have none, are the robust complement.) The default,
+    identity, gives the absolute angles.
+
+    Why unwrap and wrap: a yaw going from +179° to −179° is a 2° move, not 358°.
+    Unwrapping keeps each angle series continuous (as :func:`euler_angles` returns
+    them, for plots); wrapping the difference makes an error of +181° count as
+    −179°. The wrap alone already keeps a ±180° crossing from counting as 360°.
+    """
+    e = _quats("q_est", q_est)
+    r = _quats("q_ref", q_ref)
+    _same_length(q_est=e, q_ref=r)
+    return wrap_angle(euler_angles(e, q_ref0) - euler_angles(r, q_ref0))
+
+
+def rms_euler_angle_errors(
+    q_est: ArrayLike,
+    q_ref: ArrayLike,
+    q_ref0: ArrayLike = quat.IDENTITY,
+    mask: ArrayLike | None = None,
+) -> FloatArray:
+    """RMS of :func:`euler_angle_errors` per axis, (3,) rad (about x, y, z).
+
+    Only the masked samples are converted and unwrapped, so invalid samples (NaN
+    truth, for example) outside the mask cannot spoil the unwrapping of later ones.
+    """
+    e = _quats("q_est", q_est)
+    r = _quats("q_ref", q_ref)
+    m = _mask(mask, _same_length(q_est=e, q_ref=r))
+    return np.asarray(rms(euler_angle_errors(e[m], r[m], q_ref0)))
+
+
+# -- positions -----------------------------------------------------------------------
+
+
+def position_error(p_est: ArrayLike, p_ref: ArrayLike) -> FloatArray:
+    """Per-sample error vectors ``p_est − p_ref`` (N, 3), metres."""
+    e = _vectors("p_est", p_est)
+    r = _vectors("p_ref", p_ref)
+    _same_length(p_est=e, p_ref=r)
+    return e - r
+
+
+def position_error_norm(p_est: ArrayLike, p_ref: ArrayLike) -> FloatArray:
+    """Per-sample 3D error distance ``|p_est − p_ref|`` (N,), metres."""
+    return np.linalg.norm(position_error(p_est, p_ref), axis=1)
+
+
+def rms_position_error(p_est: ArrayLike, p_ref: ArrayLike, mask: ArrayLike | None = None) -> float:
+    """RMS of the 3D error distance, metres."""
+    return float(rms(position_error_norm(p_est, p_ref), mask))
+
+
+def rms_position_error_per_axis(
+    p_est: ArrayLike, p_ref: ArrayLike, mask: ArrayLike | None = None
+) -> FloatArray:
+    """RMS of the error along each world axis, (3,) metres."""
+    return np.asarray(rms(position_error(p_est, p_ref), mask))
+
+
+def position_drift(
+    t: ArrayLike, p_est: ArrayLike, p_ref: ArrayLike, mask: ArrayLike | None = None
+) -> float:
+    """Drift: least-squares slope of the 3D error distance against time, m/s."""
+    return slope(t, position_error_norm(p_est, p_ref), mask)
+
+
+def angle_drift(
+    t: ArrayLike, q_est: ArrayLike, q_ref: ArrayLike, mask: ArrayLike | None = None
+) -> float:
+    """Drift: least-squares slope of the total angle error against time, rad/s."""
+    return slope(t, total_angle_error(q_est, q_ref), mask)
+
+
+def pearson_per_axis(
+    p_est: ArrayLike, p_ref: ArrayLike, mask: ArrayLike | None = None, *, atol: float = 1e-12
+) -> FloatArray:
+    """Pearson correlation of estimate and truth along each axis, (3,).
+
+    An axis is NaN when fewer than two samples are selected or when either signal
+    is constant on it (standard deviation ≤ ``atol``, in the signals' units, so that
+    rounding noise on a truly constant coordinate does not yield a meaningless r).
+    """
+    e = _vectors("p_est", p_est)
+    r = _vectors("p_ref", p_ref)
+    n = _same_length(p_est=e, p_ref=r)
+    m = _mask(mask, n)
+    e, r = e[m], r[m]
+    out = np.full(e.shape[1], np.nan)
+    if e.shape[0] < 2:
+        return out
+    ec = e - e.mean(axis=0)
+    rc = r - r.mean(axis=0)
+    se = np.sqrt(np.mean(ec**2, axis=0))
+    sr = np.sqrt(np.mean(rc**2, axis=0))
+    ok = (se > atol) & (sr > atol)
+    cov = np.mean(ec * rc, axis=0)
+    out[ok] = np.clip(cov[ok] / (se[ok] * sr[ok]), -1.0, 1.0)
+    return out
+
+
+def mean_correlation(
+    p_est: ArrayLike, p_ref: ArrayLike, mask: ArrayLike | None = None, *, atol: float = 1e-12
+) -> float:
+    """Mean of :func:`pearson_per_axis` over the axes where it is defined.
+
+    A constant axis (for example the lateral coordinate of a movement in a vertical
+    plane) is left out of the mean rather than making it NaN; NaN only if no axis is
+    defined.
+    """
+    r = pearson_per_axis(p_est, p_ref, mask, atol=atol)
+    ok = np.isfinite(r)
+    return float(np.mean(r[ok])) if ok.any() else float("nan")
+
+
+# -- the arm evaluation ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MetricValue:
+    """One number of an evaluation.
+
+    Attributes
+    ----------
+    target:
+        What it is about: a segment (``"upper_arm"``, ``"forearm"``) or a joint
+        (``"elbow"``, ``"wrist"``).
+    metric:
+        Metric name, a key of :data:`METRICS`.
+    value:
+        The value (NaN when undefined, e.g. over no samples).
+    unit:
+        Unit of ``value`` (``"deg"``, ``"deg/s"``, ``"m"``, ``"m/s"``, ``"1"``).
+    """
+
+    target: str
+    metric: str
+    value: float
+    unit: str
+
+
+@dataclass(frozen=True)
+class MetricInfo:
+    """Description of a metric name: its unit, what it applies to and what it means."""
+
+    unit: str
+    applies_to: Literal["segment", "joint"]
+    description: str
+
+
+_S: Literal["segment"] = "segment"
+_J: Literal["joint"] = "joint"
+_REL = "relative to the starting pose"
+
+#: metric name -> :class:`MetricInfo`, in report order.
+METRICS: Mapping[str, MetricInfo] = MappingProxyType(
+    {
+        "rms_angle_x": MetricInfo(
+            "deg", _S, f"RMS error of the ZYX Euler angle about x (roll), {_REL}."
+        ),
+        "rms_angle_y": MetricInfo(
+            "deg", _S, f"RMS error of the ZYX Euler angle about y (pitch), {_REL}."
+        ),
+        "rms_angle_z": MetricInfo(
+            "deg", _S, f"RMS error of the ZYX Euler angle about z (yaw), {_REL}."
+        ),
+        "rms_inclination": MetricInfo("deg", _S, "RMS inclination error (BROAD), heading-free."),
+        "rms_heading": MetricInfo("deg", _S, "RMS heading error about the world vertical (BROAD)."),
+        "rms_total": MetricInfo("deg", _S, "RMS total orientation error angle (BROAD)."),
+        "drift_angle": MetricInfo("deg/s", _S, "Least-squares slope of the total angle error."),
+        "rms_position": MetricInfo("m", _J, "RMS of the 3D joint position error distance."),
+        "rms_position_x": MetricInfo("m", _J, "RMS joint position error along world x (east)."),
+        "rms_position_y": MetricInfo("m", _J, "RMS joint position error along world y (north)."),
+        "rms_position_z": MetricInfo("m", _J, "RMS joint position error along world z (up)."),
+        "drift_position": MetricInfo("m/s", _J, "Least-squares slope of the 3D position error."),
+        "correlation": MetricInfo(
+            "1", _J, "Pearson r of estimated vs true position, mean over non-constant axes."
+        ),
+    }
+)
+
+
+def _valid_mask(n: int, first: int, valid: ArrayLike | None) -> BoolArray:
+    if not 0 <= first <= n:
+        raise InputDataError(f"first={first} is outside 0..{n}")
+    m = np.arange(n) >= first
+    if valid is not None:
+        v = np.asarray(valid, dtype=bool)
+        if v.shape != (n,):
+            raise InputDataError(f"truth.valid must have shape ({n},), got {v.shape}")
+        m &= v
+    return m
+
+
+_DEG = 180.0 / np.pi
+
+
+def _orientation_metrics(
+    target: str,
+    q_est: FloatArray,
+    q_ref: FloatArray,
+    mask: BoolArray,
+    t: FloatArray | None,
+    ref0: ArrayLike | None,
+) -> list[MetricValue]:
+    """Segment metrics of one target; Euler angles only with ``ref0``, drift only with ``t``."""
+    values: list[tuple[str, float]] = []
+    if ref0 is not None:
+        euler = rms_euler_angle_errors(q_est, q_ref, ref0, mask) * _DEG
+        values += [("rms_angle_x", euler[0]), ("rms_angle_y", euler[1]), ("rms_angle_z", euler[2])]
+    values += [
+        ("rms_inclination", rms_inclination_error(q_est, q_ref, mask) * _DEG),
+        ("rms_heading", rms_heading_error(q_est, q_ref, mask) * _DEG),
+        ("rms_total", rms_total_angle_error(q_est, q_ref, mask) * _DEG),
+    ]
+    if t is not None:
+        values.append(("drift_angle", angle_drift(t, q_est, q_ref, mask) * _DEG))
+    return [MetricValue(target, m, float(v), METRICS[m].unit) for m, v in values]
+
+
+def _time(time: ArrayLike) -> FloatArray:
+    t = np.asarray(time, dtype=float)
+    if t.ndim != 1:
+        raise InputDataError(f"time must have shape (N,), got {t.shape}")
+    return t
+
+
+def evaluate_arm(
+    truth: GroundTruth,
+    pose: Pose,
+    reference: Mapping[str, ArrayLike],
+    time: ArrayLike,
+    first: int = 0,
+) -> list[MetricValue]:
+    """All arm metrics of one body-model output against the ground truth.
+
+    Parameters
+    ----------
+    truth:
+        The recording's :class:`fusionlab.recording.GroundTruth`
+        (``segment_orientations`` (N, 4), ``joint_positions`` (N, 3) m, ``valid``).
+    pose:
+        The body model's :class:`fusionlab.kinematics.Pose` over the same N samples.
+    reference:
+        segment name -> (4,) declared starting-pose orientation (segment→world), the
+        reference of the Euler-angle errors (see :func:`euler_angle_errors`); for
+        example ``UpperLimb.starting_orientations()``. A segment missing here uses
+        the identity.
+    time:
+        (N,) seconds.
+    first:
+        Index of the first sample evaluated (the end of the still period). The
+        samples used are ``k >= first`` where ``truth.valid`` (if given) is true.
+
+    Returns
+    -------
+    A list of :class:`MetricValue`: for each segment in :data:`SEGMENT_TARGETS`
+    present in both truth and pose, the seven segment metrics of :data:`METRICS`
+    (deg, deg/s); for each joint in :data:`JOINT_TARGETS` present in both, the six
+    joint metrics (m, m/s, 1). Targets the truth (or the pose) lacks are skipped.
+    Positions are compared as they are (world frame, the body model's shoulder at
+    the origin).
+    """
+    t = _time(time)
+    mask = _valid_mask(t.shape[0], int(first), truth.valid)
+    out: list[MetricValue] = []
+    for seg in SEGMENT_TARGETS:
+        if seg not in truth.segment_orientations or seg not in pose.segment_orientations:
+            continue
+        q_ref = _quats(f"truth.segment_orientations[{seg!r}]", truth.segment_orientations[seg])
+        q_est = _quats(f"pose.segment_orientations[{seg!r}]", pose.segment_orientations[seg])
+        _same_length(truth=q_ref, pose=q_est, time=t)
+        ref0 = reference.get(seg, quat.IDENTITY)
+        out += _orientation_metrics(seg, q_est, q_ref, mask, t, ref0)
+
+    for joint in JOINT_TARGETS:
+        if joint not in truth.joint_positions or joint not in pose.joint_positions:
+            continue
+        p_ref = _vectors(f"truth.joint_positions[{joint!r}]", truth.joint_positions[joint])
+        p_est = _vectors(f"pose.joint_positions[{joint!r}]", pose.joint_positions[joint])
+        _same_length(truth=p_ref, pose=p_est, time=t)
+        axes = rms_position_error_per_axis(p_est, p_ref, mask)
+        values = [
+            ("rms_position", rms_position_error(p_est, p_ref, mask)),
+            ("rms_position_x", axes[0]),
+            ("rms_position_y", axes[1]),
+            ("rms_position_z", axes[2]),
+            ("drift_position", position_drift(t, p_est, p_ref, mask)),
+            ("correlation", mean_correlation(p_est, p_ref, mask)),
+        ]
+        out += [MetricValue(joint, m, float(v), METRICS[m].unit) for m, v in values]
+    return out
+
+
+def evaluate_orientations(
+    truth: GroundTruth,
+    estimates: Mapping[str, ArrayLike],
+    *,
+    first: int = 0,
+    time: ArrayLike | None = None,
+) -> list[MetricValue]:
+    """Orientation-only metrics of estimated *sensor* orientations (no body model).
+
+    Parameters
+    ----------
+    truth:
+        Ground truth with ``sensor_orientations`` (N, 4) per sensor and optional
+        ``valid``.
+    estimates:
+        sensor name -> (N, 4) estimated sensor→world quaternions.
+    first:
+        First sample evaluated; samples ``k >= first`` where ``truth.valid`` holds.
+    time:
+        (N,) seconds; when given, ``drift_angle`` is reported too.
+
+    Returns
+    -------
+    For each sensor present in both ``estimates`` and ``truth.sensor_orientations``
+    (in the order of ``estimates``): ``rms_inclination``, ``rms_heading``,
+    ``rms_total`` (deg) and, with ``time``, ``drift_angle`` (deg/s). No Euler-angle
+    errors: a sensor has no declared reference pose to keep them off gimbal lock.
+    """
+    out: list[MetricValue] = []
+    t = None if time is None else _time(time)
+    for name, q in estimates.items():
+        if name not in truth.sensor_orientations:
+            continue
+        q_ref = _quats(f"truth.sensor_orientations[{name!r}]", truth.sensor_orientations[name])
+        q_est = _quats(f"estimates[{name!r}]", q)
+        n = _same_length(truth=q_ref, estimate=q_est)
+        if t is not None:
+            _same_length(truth=q_ref, time=t)
+        mask = _valid_mask(n, int(first), truth.valid)
+        out += _orientation_metrics(name, q_est, q_ref, mask, t, None)
+    return out
+
+
+__all__ = [
+    "JOINT_TARGETS",
+    "METRICS",
+    "SEGMENT_TARGETS",
+    "MetricInfo",
+    "MetricValue",
+    "angle_drift",
+    "error_quaternion",
+    "euler_angle_errors",
+    "euler_angles",
+    "evaluate_arm",
+    "evaluate_orientations",
+    "heading_error",
+    "inclination_error",
+    "mean_correlation",
+    "pearson_per_axis",
+    "position_drift",
+    "position_error",
+    "position_error_norm",
+    "rms",
+    "rms_euler_angle_errors",
+    "rms_heading_error",
+    "rms_inclination_error",
+    "rms_position_error",
+    "rms_position_error_per_axis",
+    "rms_total_angle_error",
+    "slope",
+    "total_angle_error",
+    "wrap_angle",
+]
