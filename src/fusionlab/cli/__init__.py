@@ -1,0 +1,1 @@
+"""The ``fusionlab`` command line; the only layer that imports rich."""

@@ -1,0 +1,79 @@
+"""Terminal rendering with rich: tables, progress, error messages."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from typing import TypeVar
+
+from rich.console import Console
+from rich.markup import escape
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table as RichTable
+
+from ..errors import FusionlabError
+from ..registry import Registry
+from ..results import Table
+
+T = TypeVar("T")
+
+_UNITS = {"deg": "°", "deg/s": "°/s", "m": "m", "m/s": "m/s", "1": "", "p": "p"}
+
+
+def progress(items: Iterable[T], total: int, console: Console, describe=None) -> Iterator[T]:  # noqa: ANN001
+    """Wrap an iterator in a progress bar (plain, transient-free when not a terminal)."""
+    columns = (TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn())
+    with Progress(*columns, console=console, transient=False, disable=not console.is_terminal) as bar:
+        task = bar.add_task("running", total=total)
+        for item in items:
+            if describe is not None:
+                bar.update(task, description=describe(item))
+            bar.advance(task)
+            yield item
+
+
+def table(t: Table) -> RichTable:
+    rt = RichTable(title=escape(t.title), title_justify="left", show_lines=False, header_style="bold")
+    rt.add_column("target")
+    rt.add_column("metric")
+    rt.add_column("unit")
+    for c in t.columns:
+        rt.add_column(escape(c), justify="right")
+    previous = None
+    for target, metric, unit, cells in t.rows:
+        if previous is not None and target != previous:
+            rt.add_section()
+        rt.add_row(target if target != previous else "", metric, _UNITS.get(unit, unit),
+                   *[f"[red]{c}[/red]" if c == "failed" else c for c in cells])
+        previous = target
+    return rt
+
+
+def print_tables(tables: Iterable[Table], console: Console) -> None:
+    for t in tables:
+        console.print(table(t))
+        for note in t.notes:
+            console.print(f"  [yellow]{escape(note)}[/yellow]" if "failed" in note else f"  {escape(note)}")
+        console.print()
+
+
+def print_plugins(registry: Registry, console: Console) -> None:
+    rt = RichTable(title="fusionlab components", title_justify="left", header_style="bold")
+    for col in ("kind", "name", "origin", "description"):
+        rt.add_column(col)
+    for c in registry.components():
+        origin = f"{c.origin.distribution} {c.origin.version}"
+        if c.origin.plugin != "fusionlab.builtin":
+            origin += f" ({c.origin.plugin})"
+        rt.add_row(c.kind.replace("_", " "), escape(c.name), escape(origin), escape(c.description))
+    console.print(rt)
+    for f in registry.failed:
+        console.print(f"[red]plugin {escape(f.name)} ({escape(f.distribution)} {f.version}) failed to load:[/red] "
+                      f"{escape(f.error)}")
+
+
+def print_error(exc: FusionlabError, console: Console) -> None:
+    where = f"[bold]{escape(exc.where)}[/bold]: " if exc.where else ""
+    console.print(f"[red]error:[/red] {where}{escape(exc.message)}", highlight=False, soft_wrap=True)
+    if exc.hint:
+        console.print(f"  hint: {escape(exc.hint)}", highlight=False, soft_wrap=True)

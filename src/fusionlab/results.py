@@ -1,0 +1,276 @@
+"""Collect run outcomes into tidy results, summary tables and files.
+
+The core builds plain data: tidy rows (one per estimator × trial × target ×
+metric), summary tables (mean ± SD over repetitions, one column per estimator) and
+paired tests. Rendering to a terminal lives in :mod:`fusionlab.cli`; Markdown, CSV
+and JSON writers live here.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import platform
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from .metrics import METRICS
+from .registry import Registry, get_registry
+from .runner import Plan, RunOutcome
+from .scenario.model import Scenario
+from .stats import paired_wilcoxon, summarize
+
+#: Rows of the printed table, in order (the paper's Table IV, then positions).
+TABLE_ROWS: tuple[tuple[str, str], ...] = (
+    ("upper_arm", "rms_angle_x"), ("upper_arm", "rms_angle_y"), ("upper_arm", "rms_angle_z"),
+    ("upper_arm", "rms_inclination"),
+    ("forearm", "rms_angle_x"), ("forearm", "rms_angle_y"), ("forearm", "rms_angle_z"),
+    ("forearm", "rms_inclination"),
+    ("elbow", "rms_position"), ("elbow", "drift_position"),
+    ("wrist", "rms_position"), ("wrist", "drift_position"),
+)
+#: Rows for orientation-only scenarios (no body model), per sensor target.
+ORIENTATION_METRICS: tuple[str, ...] = ("rms_inclination", "rms_heading", "rms_total")
+
+_DECIMALS = {"deg": 2, "deg/s": 3, "m": 4, "m/s": 5, "1": 3}
+_TOOL_DISTRIBUTIONS = ("numpy", "scipy", "filterpy", "ahrs", "pluggy", "h5py")
+
+
+@dataclass(frozen=True)
+class Table:
+    """A summary table as plain data.
+
+    ``rows`` are ``(target, metric, unit, cells)`` with one cell string per column.
+    """
+
+    title: str
+    columns: tuple[str, ...]
+    rows: tuple[tuple[str, str, str, tuple[str, ...]], ...]
+    notes: tuple[str, ...] = ()
+
+
+@dataclass
+class ScenarioResult:
+    """Everything a scenario run produced."""
+
+    scenario: Scenario
+    plan: Plan
+    outcomes: list[RunOutcome] = field(default_factory=list)
+
+    # -- tidy data ----------------------------------------------------------------
+
+    def rows(self) -> list[dict[str, Any]]:
+        """Tidy (long) rows: source, estimator, trial, repetition, seed, target, metric, value, unit."""
+        out = []
+        for o in self.outcomes:
+            for m in o.metrics:
+                out.append({
+                    "source": o.source, "estimator": o.estimator, "trial": o.trial,
+                    "repetition": o.repetition, "seed": o.seed, "target": m.target,
+                    "metric": m.metric, "value": m.value, "unit": m.unit,
+                })
+        return out
+
+    def failures(self) -> list[RunOutcome]:
+        return [o for o in self.outcomes if not o.ok]
+
+    def _values(self) -> dict[tuple[str, str, str, str], dict[int, float]]:
+        """(source, estimator, target, metric) -> repetition -> value."""
+        values: dict[tuple[str, str, str, str], dict[int, float]] = defaultdict(dict)
+        for o in self.outcomes:
+            for m in o.metrics:
+                values[(o.source, o.estimator, m.target, m.metric)][o.repetition] = m.value
+        return values
+
+    def _units(self) -> dict[str, str]:
+        units = {name: info.unit for name, info in METRICS.items()}
+        for o in self.outcomes:
+            for m in o.metrics:
+                units[m.metric] = m.unit
+        return units
+
+    def _row_keys(self, source: str) -> list[tuple[str, str]]:
+        present = {(m.target, m.metric) for o in self.outcomes if o.source == source for m in o.metrics}
+        if self.scenario.metrics:
+            wanted = set(self.scenario.metrics)
+            keys = [k for k in TABLE_ROWS if k in present and k[1] in wanted]
+            keys += sorted(k for k in present if k[1] in wanted and k not in keys)
+            return keys
+        keys = [k for k in TABLE_ROWS if k in present]
+        if not keys:  # orientation-only scenario
+            targets = sorted({t for t, _ in present})
+            keys = [(t, m) for t in targets for m in ORIENTATION_METRICS if (t, m) in present]
+        return keys
+
+    # -- summaries ----------------------------------------------------------------
+
+    def tables(self) -> list[Table]:
+        """One summary table per source, then one paired-test table per source."""
+        values = self._values()
+        units = self._units()
+        labels = tuple(e.label for e in self.scenario.estimators)
+        out = []
+        for src in (s.label for s in self.scenario.sources):
+            keys = self._row_keys(src)
+            runs = [o for o in self.outcomes if o.source == src]
+            notes = []
+            rows = []
+            for target, metric in keys:
+                cells = []
+                for est in labels:
+                    v = list(values.get((src, est, target, metric), {}).values())
+                    cells.append(_cell(v, units.get(metric, ""), len({o.repetition for o in runs})))
+                rows.append((target, metric, units.get(metric, ""), tuple(cells)))
+            for est in labels:
+                failed = [o for o in runs if o.estimator == est and not o.ok]
+                if failed:
+                    reasons = sorted({o.error or "" for o in failed})
+                    notes.append(f"{est}: failed in {len(failed)} of "
+                                 f"{sum(o.estimator == est for o in runs)} runs: " + "; ".join(reasons[:3]))
+            n = len({o.repetition for o in runs})
+            title = f"{self.scenario.name} — {src}: mean ± SD over {n} trial{'s' * (n != 1)}"
+            out.append(Table(title, labels, tuple(rows), tuple(notes)))
+            tests = self.paired_tests(src)
+            if tests:
+                others = tuple(e for e in labels if e != self.scenario.baseline)
+                cells_by_key: dict[tuple[str, str], list[str]] = defaultdict(lambda: ["–"] * len(others))
+                for t in tests:
+                    i = others.index(t["estimator"])
+                    p = t["p_value"]
+                    cells_by_key[(t["target"], t["metric"])][i] = (
+                        "n/a" if p is None or math.isnan(p) else f"{p:.3g}" + (" *" if p < 0.05 else ""))
+                prow = tuple((tg, mt, "p", tuple(cells_by_key[(tg, mt)])) for tg, mt in keys
+                             if (tg, mt) in cells_by_key)
+                out.append(Table(
+                    f"{src}: paired Wilcoxon signed-rank test against {self.scenario.baseline} (p, two-sided)",
+                    others, prow, ("* p < 0.05, uncorrected for multiple comparisons",)))
+        return out
+
+    def paired_tests(self, source: str) -> list[dict[str, Any]]:
+        """Wilcoxon signed-rank tests of every estimator against the baseline, per metric."""
+        values = self._values()
+        base = self.scenario.baseline
+        out = []
+        for target, metric in self._row_keys(source):
+            ref = values.get((source, base, target, metric), {})
+            for est in (e.label for e in self.scenario.estimators if e.label != base):
+                other = values.get((source, est, target, metric), {})
+                reps = sorted(set(ref) & set(other))
+                if len(reps) < 2:
+                    continue
+                res = paired_wilcoxon([ref[r] for r in reps], [other[r] for r in reps])
+                out.append({"source": source, "target": target, "metric": metric, "baseline": base,
+                            "estimator": est, "n": res.n, "statistic": _num(res.statistic),
+                            "p_value": _num(res.p_value)})
+        return out
+
+    # -- files --------------------------------------------------------------------
+
+    def write(self, out_dir: str | Path, *, registry: Registry | None = None) -> list[Path]:
+        """Write ``results.csv``, ``results.json`` and ``table.md`` into ``out_dir``."""
+        d = Path(out_dir)
+        d.mkdir(parents=True, exist_ok=True)
+        paths = [d / "results.csv", d / "results.json", d / "table.md"]
+        fields = ["source", "estimator", "trial", "repetition", "seed", "target", "metric", "value", "unit"]
+        with open(paths[0], "w", newline="", encoding="utf-8") as f:
+            w = csv.DictWriter(f, fieldnames=fields)
+            w.writeheader()
+            for row in self.rows():
+                w.writerow({**row, "value": repr(row["value"])})
+        paths[1].write_text(json.dumps(self.to_json(registry=registry), indent=2, allow_nan=False,
+                                       default=str), encoding="utf-8")
+        paths[2].write_text(to_markdown(self.tables()), encoding="utf-8")
+        return paths
+
+    def to_json(self, *, registry: Registry | None = None) -> dict[str, Any]:
+        reg = registry or get_registry()
+        sc = self.scenario
+        components = []
+        for spec in (*sc.sources, *sc.estimators, *([sc.body_model] if sc.body_model else [])):
+            origin = reg.get(spec.kind, spec.name).origin  # type: ignore[arg-type]
+            components.append({"kind": spec.kind, "name": spec.name, "label": spec.label,
+                               "params": dict(spec.params), "plugin": origin.plugin,
+                               "distribution": origin.distribution, "version": origin.version})
+        return {
+            "scenario": {"name": sc.name, "description": sc.description, "file": sc.path,
+                         "repetitions": sc.repetitions, "seed": sc.seed,
+                         "initial_orientation": sc.initial_orientation, "baseline": sc.baseline,
+                         "as_loaded": _jsonable(sc.raw)},
+            "seeds": list(self.plan.seeds),
+            "components": components,
+            "versions": versions(),
+            "results": [{**r, "value": _num(r["value"])} for r in self.rows()],
+            "failures": [{"source": o.source, "trial": o.trial, "repetition": o.repetition,
+                          "estimator": o.estimator, "error": o.error} for o in self.failures()],
+            "paired_tests": [t for s in sc.sources for t in self.paired_tests(s.label)],
+            "summary": [{"title": t.title, "columns": list(t.columns),
+                         "rows": [{"target": r[0], "metric": r[1], "unit": r[2], "cells": list(r[3])}
+                                  for r in t.rows], "notes": list(t.notes)} for t in self.tables()],
+        }
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python, fusionlab and the numerical libraries results depend on."""
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for dist in ("fusionlab", *_TOOL_DISTRIBUTIONS):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+def to_markdown(tables: Sequence[Table]) -> str:
+    """Markdown version of the summary tables."""
+    parts = []
+    for t in tables:
+        parts.append(f"### {t.title}\n")
+        parts.append("| target | metric | unit | " + " | ".join(t.columns) + " |")
+        parts.append("|---|---|---|" + "---|" * len(t.columns))
+        for target, metric, unit, cells in t.rows:
+            parts.append(f"| {target} | {metric} | {unit} | " + " | ".join(cells) + " |")
+        for n in t.notes:
+            parts.append(f"\n{n}")
+        parts.append("")
+    return "\n".join(parts) + "\n"
+
+
+def _cell(values: Iterable[float], unit: str, n_total: int) -> str:
+    vals = list(values)
+    if not vals:
+        return "failed"
+    s = summarize(vals)
+    d = _DECIMALS.get(unit, 3)
+    if s.n == 0:
+        return "n/a"
+    text = f"{s.mean:.{d}f}" if s.n == 1 or math.isnan(s.sd) else f"{s.mean:.{d}f} ± {s.sd:.{d}f}"
+    if len(vals) < n_total:
+        text += f" (n={len(vals)})"
+    return text
+
+
+def _num(x: Any) -> Any:
+    if x is None:
+        return None
+    try:
+        f = float(x)
+    except (TypeError, ValueError):
+        return x
+    return None if math.isnan(f) or math.isinf(f) else f
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, float):
+        return _num(obj)
+    if isinstance(obj, (str, int, bool)) or obj is None:
+        return obj
+    return str(obj)

@@ -1,0 +1,271 @@
+"""Load and validate scenario files.
+
+Everything is checked before anything runs: unknown keys (with the closest valid
+names), unknown components, unknown or misspelt parameters, wrong types (naming
+the expected one) and out-of-range values (the component's own check, run by
+constructing it once). Every message names the file and the key path, for example
+``scenarios/x.toml: estimators[2].params.gain``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from ..errors import FusionlabError, ParameterError, ScenarioError
+from ..registry import Kind, Registry, get_registry
+from . import params as P
+from .model import INITIAL_ORIENTATIONS, ComponentSpec, Scenario, SweepSpec
+
+_TOP_KEYS = ("scenario", "sources", "estimators", "body_model", "metrics", "sweeps")
+_SCENARIO_KEYS = ("name", "description", "repetitions", "seed", "initial_orientation", "baseline")
+_COMPONENT_KEYS = ("name", "label", "params")
+_SWEEP_KEYS = ("target", "param", "values")
+_METRICS_KEYS = ("include",)
+
+
+class _Ctx:
+    def __init__(self, file: str):
+        self.file = file
+
+    def error(self, key: str, message: str, hint: str | None = None) -> ScenarioError:
+        where = f"{self.file}: {key}" if key else self.file
+        return ScenarioError(message, where=where, hint=hint)
+
+    def check_keys(self, table: Mapping[str, Any], allowed: tuple[str, ...], key: str) -> None:
+        for k in table:
+            if k not in allowed:
+                close = P.closest(k, allowed)
+                hint = f"did you mean {' or '.join(repr(c) for c in close)}?" if close else (
+                    "valid keys: " + ", ".join(allowed)
+                )
+                raise self.error(f"{key}.{k}" if key else k, f"unknown key {k!r}", hint)
+
+    def get(self, table: Mapping[str, Any], name: str, key: str, kind: type | tuple[type, ...],
+            expected: str, default: Any = ...) -> Any:
+        if name not in table:
+            if default is ...:
+                raise self.error(key, f"missing required key {name!r}")
+            return default
+        value = table[name]
+        if not isinstance(value, kind) or (isinstance(value, bool) and bool not in _as_tuple(kind)):
+            raise self.error(f"{key}.{name}" if key else name,
+                             f"expected {expected}, got {_show(value)}")
+        return value
+
+
+def _as_tuple(kind: type | tuple[type, ...]) -> tuple[type, ...]:
+    return kind if isinstance(kind, tuple) else (kind,)
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return f"{type(value).__name__} {text if len(text) < 40 else text[:37] + '...'}"
+
+
+def load_scenario(path: str | Path, *, registry: Registry | None = None) -> Scenario:
+    """Read and validate the scenario file at ``path``."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ScenarioError("file not found", where=str(p)) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"not valid TOML: {exc}", where=str(p)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"cannot read the file: {exc}", where=str(p)) from None
+    return parse_scenario(data, file=str(p), registry=registry)
+
+
+def parse_scenario(data: Mapping[str, Any], *, file: str = "<scenario>",
+                   registry: Registry | None = None) -> Scenario:
+    """Validate an already-parsed TOML document (see :func:`load_scenario`)."""
+    reg = registry or get_registry()
+    ctx = _Ctx(file)
+    ctx.check_keys(data, _TOP_KEYS, "")
+
+    head = ctx.get(data, "scenario", "", dict, "a table [scenario]", {})
+    ctx.check_keys(head, _SCENARIO_KEYS, "scenario")
+    name = ctx.get(head, "name", "scenario", str, "a string", Path(file).stem)
+    description = ctx.get(head, "description", "scenario", str, "a string", "")
+    repetitions = ctx.get(head, "repetitions", "scenario", int, "an integer", 1)
+    if repetitions < 1:
+        raise ctx.error("scenario.repetitions", f"must be at least 1, got {repetitions}")
+    seed = ctx.get(head, "seed", "scenario", int, "an integer", 0)
+    if seed < 0:
+        raise ctx.error("scenario.seed", f"must be a non-negative integer, got {seed}")
+    init = ctx.get(head, "initial_orientation", "scenario", str, "a string", "static")
+    if init not in INITIAL_ORIENTATIONS:
+        close = P.closest(init, INITIAL_ORIENTATIONS)
+        raise ctx.error("scenario.initial_orientation", f"unknown value {init!r}",
+                        f"expected one of {', '.join(map(repr, INITIAL_ORIENTATIONS))}"
+                        + (f"; did you mean {close[0]!r}?" if close else ""))
+
+    sources = _components(ctx, reg, data, "sources", "source", required=True)
+    estimators = _components(ctx, reg, data, "estimators", "estimator", required=True)
+    body_model = None
+    if "body_model" in data:
+        table = ctx.get(data, "body_model", "", dict, "a table [body_model]")
+        body_model = _component(ctx, reg, table, "body_model", "body_model")
+
+    metrics: tuple[str, ...] = ()
+    if "metrics" in data:
+        table = ctx.get(data, "metrics", "", dict, "a table [metrics]")
+        ctx.check_keys(table, _METRICS_KEYS, "metrics")
+        include = ctx.get(table, "include", "metrics", list, "an array of metric names", [])
+        known = _known_metrics()
+        for i, m in enumerate(include):
+            if not isinstance(m, str) or m not in known:
+                close = P.closest(str(m), known)
+                raise ctx.error(f"metrics.include[{i}]", f"unknown metric {m!r}",
+                                f"did you mean {close[0]!r}?" if close else "valid: " + ", ".join(known))
+        metrics = tuple(include)
+
+    sweeps = _sweeps(ctx, reg, data, {"sources": sources, "estimators": estimators})
+    sources = _expand(ctx, reg, sources, [s for s in sweeps if s.target.startswith("sources.")])
+    estimators = _expand(ctx, reg, estimators, [s for s in sweeps if s.target.startswith("estimators.")])
+
+    labels = [e.label for e in estimators]
+    baseline = ctx.get(head, "baseline", "scenario", str, "an estimator label", labels[0])
+    if baseline not in labels:
+        close = P.closest(baseline, labels)
+        raise ctx.error("scenario.baseline", f"no estimator is labelled {baseline!r}",
+                        f"did you mean {close[0]!r}?" if close else "labels: " + ", ".join(labels))
+
+    return Scenario(
+        name=name, description=description, path=None if file.startswith("<") else file,
+        repetitions=repetitions, seed=seed, initial_orientation=init, baseline=baseline,
+        sources=tuple(sources), estimators=tuple(estimators), body_model=body_model,
+        metrics=metrics, sweeps=tuple(sweeps), raw=dict(data),
+    )
+
+
+def _known_metrics() -> list[str]:
+    from ..metrics import METRICS
+
+    return sorted(METRICS)
+
+
+def _components(ctx: _Ctx, reg: Registry, data: Mapping[str, Any], key: str, kind: Kind,
+                *, required: bool) -> list[ComponentSpec]:
+    if key not in data:
+        if required:
+            raise ctx.error(key, f"missing required array of tables [[{key}]]",
+                            f"add at least one [[{key}]] with a name")
+        return []
+    items = data[key]
+    if not isinstance(items, list) or not all(isinstance(t, dict) for t in items):
+        raise ctx.error(key, f"expected an array of tables [[{key}]], got {_show(items)}")
+    if required and not items:
+        raise ctx.error(key, "needs at least one entry")
+    specs = [_component(ctx, reg, t, f"{key}[{i}]", kind) for i, t in enumerate(items)]
+    seen: dict[str, str] = {}
+    for s in specs:
+        if s.label in seen:
+            raise ctx.error(f"{s.key_path}.label", f"label {s.label!r} is already used by {seen[s.label]}",
+                            "give each entry a distinct label")
+        seen[s.label] = s.key_path
+    return specs
+
+
+def _component(ctx: _Ctx, reg: Registry, table: Mapping[str, Any], key: str, kind: Kind) -> ComponentSpec:
+    ctx.check_keys(table, _COMPONENT_KEYS, key)
+    name = ctx.get(table, "name", key, str, "a component name")
+    try:
+        cls = reg.load(kind, name)
+    except FusionlabError as exc:
+        raise ctx.error(f"{key}.name", exc.message, exc.hint) from None
+    label = ctx.get(table, "label", key, str, "a string", name)
+    raw = ctx.get(table, "params", key, dict, "a table of parameters", {})
+    params = _check_params(ctx, cls, raw, f"{key}.params", name)
+    _instantiate(ctx, cls, params, f"{key}.params")
+    return ComponentSpec(kind=kind, name=name, label=label, params=params, key_path=key)
+
+
+def _check_params(ctx: _Ctx, cls: type, raw: Mapping[str, Any], key: str, name: str) -> dict[str, Any]:
+    schema = P.signature_params(cls)
+    hints = P.type_hints(cls)
+    out: dict[str, Any] = {}
+    for pname, value in raw.items():
+        if pname not in schema:
+            close = P.closest(pname, list(schema))
+            hint = (f"did you mean {' or '.join(repr(c) for c in close)}?" if close
+                    else "parameters: " + (", ".join(schema) or "none"))
+            raise ctx.error(f"{key}.{pname}", f"{name} has no parameter {pname!r}", hint)
+        out[pname] = _coerce(ctx, value, hints.get(pname, schema[pname].annotation), f"{key}.{pname}")
+    return out
+
+
+def _coerce(ctx: _Ctx, value: Any, annotation: Any, key: str) -> Any:
+    try:
+        return P.coerce(value, annotation)
+    except P.ParamTypeError as exc:
+        raise ctx.error(key, f"expected {exc.expected}, got {_show(value)}") from None
+
+
+def _instantiate(ctx: _Ctx, cls: type, params: Mapping[str, Any], key: str) -> None:
+    try:
+        cls(**params)
+    except (ParameterError, ValueError, TypeError) as exc:
+        message = exc.message if isinstance(exc, FusionlabError) else str(exc)
+        raise ctx.error(key, message) from None
+
+
+def _sweeps(ctx: _Ctx, reg: Registry, data: Mapping[str, Any],
+            lists: Mapping[str, list[ComponentSpec]]) -> list[SweepSpec]:
+    if "sweeps" not in data:
+        return []
+    items = data["sweeps"]
+    if not isinstance(items, list) or not all(isinstance(t, dict) for t in items):
+        raise ctx.error("sweeps", f"expected an array of tables [[sweeps]], got {_show(items)}")
+    out = []
+    for i, t in enumerate(items):
+        key = f"sweeps[{i}]"
+        ctx.check_keys(t, _SWEEP_KEYS, key)
+        target = ctx.get(t, "target", key, str, "'estimators.<label>' or 'sources.<label>'")
+        group, _, label = target.partition(".")
+        if group not in lists:
+            raise ctx.error(f"{key}.target", f"target {target!r} must start with 'estimators.' or 'sources.'")
+        labels = [c.label for c in lists[group]]
+        if label not in labels:
+            close = P.closest(label, labels)
+            raise ctx.error(f"{key}.target", f"no entry in {group} is labelled {label!r}",
+                            f"did you mean '{group}.{close[0]}'?" if close else "labels: " + ", ".join(labels))
+        param = ctx.get(t, "param", key, str, "a parameter name")
+        values = ctx.get(t, "values", key, list, "an array of values")
+        if not values:
+            raise ctx.error(f"{key}.values", "needs at least one value")
+        spec = next(c for c in lists[group] if c.label == label)
+        cls = reg.load(spec.kind, spec.name)  # type: ignore[arg-type]
+        schema = P.signature_params(cls)
+        if param not in schema:
+            close = P.closest(param, list(schema))
+            raise ctx.error(f"{key}.param", f"{spec.name} has no parameter {param!r}",
+                            f"did you mean {close[0]!r}?" if close else "parameters: " + ", ".join(schema))
+        annotation = P.type_hints(cls).get(param, schema[param].annotation)
+        coerced = [_coerce(ctx, v, annotation, f"{key}.values[{j}]") for j, v in enumerate(values)]
+        out.append(SweepSpec(target=target, param=param, values=tuple(coerced), key_path=key))
+    return out
+
+
+def _expand(ctx: _Ctx, reg: Registry, specs: list[ComponentSpec], sweeps: list[SweepSpec]) -> list[ComponentSpec]:
+    out: list[ComponentSpec] = []
+    for spec in specs:
+        mine = [s for s in sweeps if s.target.split(".", 1)[1] == spec.label]
+        if not mine:
+            out.append(spec)
+            continue
+        cls = reg.load(spec.kind, spec.name)  # type: ignore[arg-type]
+        for combo in itertools.product(*(s.values for s in mine)):
+            params = dict(spec.params)
+            tags = []
+            for s, v in zip(mine, combo, strict=True):
+                params[s.param] = v
+                tags.append(f"{s.param}={v}")
+            _instantiate(ctx, cls, params, f"{mine[0].key_path}.values")
+            out.append(ComponentSpec(kind=spec.kind, name=spec.name, label=f"{spec.label} [{', '.join(tags)}]",
+                                     params=params, key_path=spec.key_path))
+    return out

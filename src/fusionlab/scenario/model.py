@@ -1,0 +1,102 @@
+"""The typed form of a scenario file.
+
+A scenario names its sources, estimators and body model (each a registered
+component with parameters), how many repetitions to run with which seed, how the
+estimators are initialised, and which metrics to report. Loading
+(:mod:`fusionlab.scenario.loader`) checks everything before anything runs and
+expands parameter sweeps, so a :class:`Scenario` is always runnable.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+InitialOrientation = Literal["static", "accelerometer", "truth"]
+INITIAL_ORIENTATIONS: tuple[str, ...] = ("static", "accelerometer", "truth")
+
+
+@dataclass(frozen=True)
+class ComponentSpec:
+    """One component as a scenario names it.
+
+    Attributes
+    ----------
+    kind:
+        ``"source"``, ``"estimator"`` or ``"body_model"``.
+    name:
+        Registered component name (``"zhou-hu-kf"``).
+    label:
+        Column or row label in the results; unique within its kind.
+    params:
+        Keyword arguments for the component's constructor, already type-checked.
+    key_path:
+        Where it came from in the file (``"estimators[2]"``), for messages.
+    """
+
+    kind: str
+    name: str
+    label: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+    key_path: str = ""
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A parameter sweep: one labelled component run once per value.
+
+    ``target`` is ``"estimators.<label>"`` or ``"sources.<label>"``.
+    """
+
+    target: str
+    param: str
+    values: tuple[Any, ...]
+    key_path: str = ""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario, sweeps expanded.
+
+    Attributes
+    ----------
+    name, description:
+        Free text for titles.
+    path:
+        The file it was loaded from (``None`` when built in code).
+    repetitions:
+        Seeds per stochastic source (a deterministic source yields its own trials).
+    seed:
+        Root seed; repetition ``i`` uses :func:`fusionlab.runner.repetition_seed`.
+    initial_orientation:
+        ``"static"`` (every estimator starts from the static calibration of the
+        trial's still period), ``"accelerometer"`` (inclination of the first
+        accelerometer sample, yaw 0) or ``"truth"`` (the true initial orientation).
+    baseline:
+        Estimator label the paired tests compare every other estimator against.
+    sources, estimators:
+        Expanded component lists.
+    body_model:
+        The body model, or ``None`` for orientation-only comparisons.
+    metrics:
+        Metric names to report (empty: all).
+    sweeps:
+        The sweeps as written (already applied to the lists above).
+    raw:
+        The TOML document as read, for the results' provenance.
+    """
+
+    name: str
+    description: str
+    path: str | None
+    repetitions: int
+    seed: int
+    initial_orientation: InitialOrientation
+    baseline: str
+    sources: tuple[ComponentSpec, ...]
+    estimators: tuple[ComponentSpec, ...]
+    body_model: ComponentSpec | None
+    metrics: tuple[str, ...] = ()
+    sweeps: tuple[SweepSpec, ...] = ()
+    raw: Mapping[str, Any] = field(default_factory=dict)

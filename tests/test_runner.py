@@ -1,0 +1,73 @@
+"""The runner: failures stay with the estimator that failed; results are reproducible."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from fusionlab.registry import build_registry
+from fusionlab.results import ScenarioResult
+from fusionlab.runner import plan_scenario, repetition_seed, run_scenario
+from fusionlab.scenario import parse_scenario
+
+from .fakes import FakePlugin
+
+
+@pytest.fixture(scope="module")
+def registry():
+    return build_registry(autoload=False, extra_plugins=[("fake", FakePlugin())])
+
+
+def _run(data, registry):
+    sc = parse_scenario(data, registry=registry)
+    plan = plan_scenario(sc, registry)
+    result = ScenarioResult(sc, plan, list(run_scenario(sc, registry=registry, plan=plan)))
+    return sc, plan, result
+
+
+DOC = {
+    "scenario": {"name": "t", "repetitions": 3, "seed": 11},
+    "sources": [{"name": "still", "label": "s"}],
+    "estimators": [{"name": "frozen", "label": "ok"}, {"name": "exploding", "label": "bad"}],
+}
+
+
+def test_one_estimator_raising_does_not_take_the_comparison_down(registry):
+    _, plan, result = _run(DOC, registry)
+    assert plan.total == 6 and len(result.outcomes) == 6
+    bad = [o for o in result.outcomes if o.estimator == "bad"]
+    good = [o for o in result.outcomes if o.estimator == "ok"]
+    assert all(not o.ok and "boom at sample k" in o.error for o in bad)
+    assert all(o.ok and o.metrics for o in good)
+    table = result.tables()[0]
+    col = table.columns.index("bad")
+    assert all(row[3][col] == "failed" for row in table.rows)
+    assert any("bad: failed in 3 of 3 runs" in n and "boom" in n for n in table.notes)
+    # the good estimator's numbers: identity truth, identity estimate -> zero error
+    inc = [m.value for o in good for m in o.metrics if m.metric == "rms_inclination"]
+    assert inc == pytest.approx([0.0, 0.0, 0.0], abs=1e-9)
+
+
+def test_seeds_are_derived_reproducibly(registry):
+    _, plan, _ = _run(DOC, registry)
+    assert plan.seeds == tuple(repetition_seed(11, i) for i in range(3))
+    assert len(set(plan.seeds)) == 3
+    assert repetition_seed(11, 0) != repetition_seed(12, 0)
+
+
+def test_outputs_written(tmp_path, registry):
+    _, _, result = _run(DOC, registry)
+    paths = result.write(tmp_path, registry=registry)
+    assert [p.name for p in paths] == ["results.csv", "results.json", "table.md"]
+    with open(paths[0], newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {"estimator", "trial", "target", "metric", "value", "unit"} <= set(rows[0])
+    assert {r["estimator"] for r in rows} == {"ok"}
+    data = json.loads(paths[1].read_text())
+    assert data["seeds"] == list(result.plan.seeds)
+    assert {f["estimator"] for f in data["failures"]} == {"bad"}
+    assert data["versions"]["fusionlab"]
+    assert {c["name"] for c in data["components"]} == {"still", "frozen", "exploding"}
+    assert "| target | metric | unit | ok | bad |" in paths[2].read_text()
