@@ -123,7 +123,7 @@ def evaluate_run(recording: Recording, sensor_q: Mapping[str, FloatArray],
         raise InputDataError(f"recording {recording.name!r} has no ground truth to compare against")
     first = recording.static_samples
     if body_model is None:
-        return evaluate_orientations(recording.truth, sensor_q, first=first)
+        return evaluate_orientations(recording.truth, sensor_q, first=first, time=recording.time)
     by_segment = {}
     for name, q in sensor_q.items():
         placement = recording.sensors[name].placement

@@ -72,6 +72,13 @@ class BodyModel(ABC):
         """
 
     @abstractmethod
+    def starting_orientations(self) -> Mapping[str, FloatArray]:
+        """segment name -> (4,) segment→world orientation in the declared starting pose.
+
+        Metrics measure Euler angles from these orientations.
+        """
+
+    @abstractmethod
     def solve(self, sensor_orientations: Mapping[str, FloatArray], *, rate: float) -> Pose:
         """Map (N, 4) sensor orientations per segment to a :class:`Pose` over N samples."""
 
