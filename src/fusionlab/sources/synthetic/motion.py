@@ -1,0 +1,461 @@
+"""Arm motions for the simulator: segment orientations as analytic functions of time.
+
+A :class:`Motion` maps times ``t`` (s) to the world orientations of the upper arm
+and the forearm (segment→world quaternions, frames of
+:mod:`fusionlab.kinematics.arm`). Every motion starts with a still period of
+``static_duration`` seconds in the declared starting pose
+(``STARTING_POSES["paper"]``); the movement is then blended in over
+``ramp_duration`` seconds by :func:`smooth_step`, a C^∞ transition (all its
+derivatives vanish at both ends), so that angular rate, angular acceleration and
+the accelerometer's lever-arm terms start without jumps. Time inside the movement
+is the *motion time* ``τ = t − static_duration``.
+
+Joint-angle motions (:class:`JointAngleMotion`) are written in terms of
+:func:`arm_orientations`:
+
+* shoulder rotation ``R_sh`` as ZYX Euler angles (roll about world x, pitch about
+  world y, yaw about world z) at the shoulder, applied to the starting pose:
+  ``R_u = R_sh · R_u0``. Forward flexion (elevation in the sagittal plane) is a
+  *negative* pitch: ``Ry(-θ)`` takes the hanging upper arm (x_u = −z) to
+  ``(sin θ, 0, −cos θ)``, forward and up.
+* elbow flexion β about the upper arm's y axis, ``R_f = R_u · Ry(−β) · Rx(ρ)``.
+  β = 0 is the straight arm (forearm along the upper arm); in the starting pose
+  β = 90°, and ``R_u0 · Ry(−90°) = Ry(+90°) · Ry(−90°) = I``, the forearm frame
+  is the world frame (forearm forward) as arm.py declares. Growing β lifts the hand
+  (β = 180° would put the forearm along +z_world).
+* ρ: axial rotation of the forearm about its own x axis (elbow→wrist), positive
+  by the right-hand rule (for the right arm this turns the palm from down to up,
+  i.e. supination, if the starting pose is palm down).
+
+Motions are frozen dataclasses; :data:`MOTIONS` maps the names a scenario uses to
+the classes and :func:`make_motion` builds one by name with validated parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.special import expit
+
+from ... import quaternion as quat
+from ...errors import ParameterError
+from ...kinematics.arm import SEGMENTS, STARTING_POSES
+
+FloatArray = NDArray[np.float64]
+
+_Q_UPPER0 = STARTING_POSES["paper"]["upper_arm"]
+_Q_FORE0 = STARTING_POSES["paper"]["forearm"]
+#: Elbow flexion in the starting pose, rad.
+ELBOW_START = math.pi / 2
+
+
+def smooth_step(x: ArrayLike) -> FloatArray:
+    """C^∞ transition from 0 (``x <= 0``) to 1 (``x >= 1``).
+
+    ``s(x) = f(x) / (f(x) + f(1 − x))`` with ``f(x) = exp(−1/x)`` for ``x > 0``,
+    evaluated as ``expit(1/(1−x) − 1/x)``. Every derivative is zero at both ends and
+    ``s(x) + s(1 − x) = 1``; ``max s' = 2`` (at ``x = 1/2``).
+    """
+    x = np.asarray(x, dtype=float)
+    inside = (x > 0.0) & (x < 1.0)
+    xi = np.where(inside, x, 0.5)
+    with np.errstate(over="ignore"):
+        s = expit(1.0 / (1.0 - xi) - 1.0 / xi)
+    return np.where(inside, s, np.where(x >= 1.0, 1.0, 0.0))
+
+
+def _check_positive(name: str, value: float, *, allow_zero: bool = False) -> None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if ok:
+        ok = value >= 0 if allow_zero else value > 0
+    if not ok:
+        need = "a finite number >= 0" if allow_zero else "a finite number > 0"
+        raise ParameterError(f"{name} must be {need}, got {value!r}")
+
+
+def _check_finite(name: str, value: float) -> None:
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if not (number and math.isfinite(value)):
+        raise ParameterError(f"{name} must be a finite number, got {value!r}")
+
+
+def _times(t: ArrayLike) -> FloatArray:
+    arr = np.atleast_1d(np.asarray(t, dtype=float))
+    if arr.ndim != 1:
+        raise ValueError(f"t must be a 1-D array of times, got shape {arr.shape}")
+    return arr
+
+
+def arm_orientations(
+    shoulder_zyx: ArrayLike, elbow_flexion: ArrayLike, axial_rotation: ArrayLike | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """Segment orientations from joint angles (see the module docstring).
+
+    Parameters
+    ----------
+    shoulder_zyx:
+        (N, 3) shoulder rotation from the starting pose, ZYX Euler angles ordered
+        (about world x, about world y, about world z), rad.
+    elbow_flexion:
+        (N,) elbow flexion β, rad (π/2 in the starting pose, 0 = straight arm).
+    axial_rotation:
+        (N,) forearm rotation about its x axis, rad (0 in the starting pose).
+
+    Returns
+    -------
+    (q_upper, q_fore): (N, 4) segment→world quaternions.
+    """
+    r_sh = quat.from_euler_zyx(shoulder_zyx)
+    q_u = quat.multiply(r_sh, _Q_UPPER0)
+    beta = np.asarray(elbow_flexion, dtype=float)[..., None]
+    q_elbow = quat.from_rotvec(-beta * np.array([0.0, 1.0, 0.0]))
+    q_f = quat.multiply(q_u, q_elbow)
+    if axial_rotation is not None:
+        rho = np.asarray(axial_rotation, dtype=float)[..., None]
+        q_f = quat.multiply(q_f, quat.from_rotvec(rho * np.array([1.0, 0.0, 0.0])))
+    return quat.normalize(q_u), quat.normalize(q_f)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Motion(ABC):
+    """Base class of arm motions.
+
+    Attributes
+    ----------
+    static_duration:
+        Still period at the start, in the starting pose, s.
+    ramp_duration:
+        Duration of the smooth blend from stillness into the movement, s.
+    """
+
+    #: Name under which the motion is registered in :data:`MOTIONS`.
+    name: ClassVar[str] = ""
+
+    static_duration: float = 2.0
+    ramp_duration: float = 1.0
+
+    def __post_init__(self) -> None:
+        _check_positive("static_duration", self.static_duration, allow_zero=True)
+        _check_positive("ramp_duration", self.ramp_duration)
+
+    def motion_time(self, t: ArrayLike) -> FloatArray:
+        """``τ = t − static_duration``, s."""
+        return _times(t) - self.static_duration
+
+    def blend(self, t: ArrayLike) -> FloatArray:
+        """(N,) blend factor: 0 in the still period, rising smoothly to 1 over the ramp."""
+        return smooth_step(self.motion_time(t) / self.ramp_duration)
+
+    @abstractmethod
+    def orientations(self, t: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Segment orientations at times ``t``.
+
+        Parameters
+        ----------
+        t:
+            (N,) times, s (any values, also before 0).
+
+        Returns
+        -------
+        (q_upper, q_fore): (N, 4) unit quaternions, segment frame → world (ENU).
+        """
+
+    def params(self) -> dict[str, Any]:
+        """The motion's name and fields, JSON-able."""
+        out: dict[str, Any] = {"name": self.name}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = list(v) if isinstance(v, tuple) else v
+        return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class Static(Motion):
+    """No movement: the starting pose throughout."""
+
+    name: ClassVar[str] = "static"
+
+    def orientations(self, t: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        n = _times(t).shape[0]
+        return np.tile(_Q_UPPER0, (n, 1)), np.tile(_Q_FORE0, (n, 1))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Sinusoid(Motion):
+    """The paper's synthetic test (Zhou & Hu Sec. III-A).
+
+    Each ZYX Euler angle (roll, pitch, yaw) of each segment's rotation from its
+    starting-pose orientation follows ``A sin(2π τ / T + φ)``:
+    ``R_seg(t) = R_motion(t) · R_seg0`` with ``R_motion = Rz(ψ) Ry(ψ) Rx(ψ)`` and
+    ``ψ = s(t) · A sin(2π τ / T + φ)``, ``s`` the ramp blend and ``τ`` the motion
+    time. The segments are moved independently (not through the joint chain); with
+    the same phase for both, the elbow angle stays at 90°.
+
+    Attributes
+    ----------
+    period:
+        T, s.
+    amplitude_deg:
+        A, degrees (below 90 so that the pitch stays unambiguous).
+    phase:
+        φ for the upper arm, rad.
+    forearm_phase:
+        φ for the forearm, rad; ``None`` = the same as ``phase`` (the paper).
+    """
+
+    name: ClassVar[str] = "sinusoid"
+
+    period: float = 1.0
+    amplitude_deg: float = 60.0
+    phase: float = 0.5
+    forearm_phase: float | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _check_positive("period", self.period)
+        _check_finite("amplitude_deg", self.amplitude_deg)
+        if not 0.0 <= self.amplitude_deg < 90.0:
+            raise ParameterError(
+                f"amplitude_deg must be in [0, 90) for motion 'sinusoid', "
+                f"got {self.amplitude_deg!r}"
+            )
+        _check_finite("phase", self.phase)
+        if self.forearm_phase is not None:
+            _check_finite("forearm_phase", self.forearm_phase)
+
+    def angles(self, t: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """(N,) Euler angle ψ of the upper arm and of the forearm at ``t``, rad."""
+        tau = self.motion_time(t)
+        s = self.blend(t)
+        amp = math.radians(self.amplitude_deg)
+        w = 2.0 * math.pi / self.period
+        phi_f = self.phase if self.forearm_phase is None else self.forearm_phase
+        return s * amp * np.sin(w * tau + self.phase), s * amp * np.sin(w * tau + phi_f)
+
+    def orientations(self, t: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        psi_u, psi_f = self.angles(t)
+        r_u = quat.from_euler_zyx(np.repeat(psi_u[:, None], 3, axis=1))
+        r_f = quat.from_euler_zyx(np.repeat(psi_f[:, None], 3, axis=1))
+        return quat.multiply(r_u, _Q_UPPER0), quat.multiply(r_f, _Q_FORE0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class JointAngleMotion(Motion):
+    """A motion given by shoulder, elbow and forearm-axial joint angles.
+
+    Subclasses implement :meth:`joint_offsets` (the departure from the starting
+    pose's joint angles as a function of motion time); the base class blends it in
+    with the ramp and composes the segments with :func:`arm_orientations`.
+    """
+
+    @abstractmethod
+    def joint_offsets(self, tau: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Unblended departure from the starting pose at motion times ``tau`` (N,).
+
+        Returns (shoulder ZYX angles (N, 3), elbow flexion change (N,), forearm axial
+        rotation (N,)), rad.
+        """
+
+    def joint_angles(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Blended joint angles at ``t``: shoulder ZYX (N, 3), elbow β (N,), axial ρ (N,), rad."""
+        s = self.blend(t)
+        sh, d_beta, rho = self.joint_offsets(self.motion_time(t))
+        return s[:, None] * sh, ELBOW_START + s * d_beta, s * rho
+
+    def orientations(self, t: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        sh, beta, rho = self.joint_angles(t)
+        return arm_orientations(sh, beta, rho)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Elevation(JointAngleMotion):
+    """Repeated shoulder flexion forward (about the lateral axis), elbow near 90°.
+
+    Shoulder pitch ``−θ(τ)`` with ``θ = A (1 − cos(2π τ / T)) / 2``: from hanging
+    (θ = 0) up to A and back each period. Elbow flexion
+    ``elbow_deg + elbow_amplitude_deg · sin(2π τ / T)``.
+
+    Attributes
+    ----------
+    period:
+        T, s.
+    amplitude_deg:
+        A, the highest elevation, degrees (0–180).
+    elbow_deg:
+        Mean elbow flexion, degrees (90 = starting pose).
+    elbow_amplitude_deg:
+        Elbow oscillation amplitude, degrees (0 = held still).
+    """
+
+    name: ClassVar[str] = "elevation"
+
+    period: float = 4.0
+    amplitude_deg: float = 90.0
+    elbow_deg: float = 90.0
+    elbow_amplitude_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _check_positive("period", self.period)
+        _check_finite("amplitude_deg", self.amplitude_deg)
+        if not 0.0 <= self.amplitude_deg <= 180.0:
+            raise ParameterError(
+                f"amplitude_deg must be in [0, 180] for motion 'elevation', "
+                f"got {self.amplitude_deg!r}"
+            )
+        _check_finite("elbow_deg", self.elbow_deg)
+        _check_positive("elbow_amplitude_deg", self.elbow_amplitude_deg, allow_zero=True)
+        lo = self.elbow_deg - self.elbow_amplitude_deg
+        hi = self.elbow_deg + self.elbow_amplitude_deg
+        if not (0.0 <= lo and hi <= 180.0):
+            raise ParameterError(
+                "elbow_deg ± elbow_amplitude_deg must stay within [0, 180] degrees, "
+                f"got {lo!r}..{hi!r}"
+            )
+
+    def joint_offsets(self, tau: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        w = 2.0 * math.pi / self.period
+        theta = math.radians(self.amplitude_deg) * 0.5 * (1.0 - np.cos(w * tau))
+        sh = np.zeros((tau.shape[0], 3))
+        sh[:, 1] = -theta
+        d_beta = (
+            math.radians(self.elbow_deg)
+            - ELBOW_START
+            + math.radians(self.elbow_amplitude_deg) * np.sin(w * tau)
+        )
+        return sh, d_beta, np.zeros_like(tau)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FlexionExtension(JointAngleMotion):
+    """Elbow flexion-extension with the upper arm hanging still.
+
+    Elbow flexion ``center_deg + A sin(2π τ / T)``; the forearm stays in the
+    sagittal (x–z) plane.
+
+    Attributes
+    ----------
+    period:
+        T, s.
+    amplitude_deg:
+        A, degrees.
+    center_deg:
+        Mean elbow flexion, degrees (90 = starting pose).
+    """
+
+    name: ClassVar[str] = "flexion_extension"
+
+    period: float = 2.0
+    amplitude_deg: float = 50.0
+    center_deg: float = 90.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _check_positive("period", self.period)
+        _check_positive("amplitude_deg", self.amplitude_deg, allow_zero=True)
+        _check_finite("center_deg", self.center_deg)
+        lo = self.center_deg - self.amplitude_deg
+        hi = self.center_deg + self.amplitude_deg
+        if not (0.0 <= lo and hi <= 180.0):
+            raise ParameterError(
+                "amplitude_deg: center_deg ± amplitude_deg must stay within [0, 180] degrees, got "
+                f"{self.center_deg!r} ± {self.amplitude_deg!r}"
+            )
+
+    def joint_offsets(self, tau: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        w = 2.0 * math.pi / self.period
+        d_beta = (
+            math.radians(self.center_deg)
+            - ELBOW_START
+            + math.radians(self.amplitude_deg) * np.sin(w * tau)
+        )
+        return np.zeros((tau.shape[0], 3)), d_beta, np.zeros_like(tau)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConstantRate(Motion):
+    """One segment turning about a fixed world axis through its proximal joint.
+
+    The rotation angle is ``Ω τ s(t)`` (``Ω = 2π / period``): zero in the still
+    period, exactly ``Ω`` rad/s after the ramp. ``segment="upper_arm"`` turns the
+    whole arm rigidly about the shoulder (elbow stays at 90°); ``"forearm"`` turns
+    the forearm about the elbow with the upper arm still. Meant for tests
+    (centripetal acceleration, gyro axis and sign).
+
+    Attributes
+    ----------
+    segment:
+        ``"upper_arm"`` or ``"forearm"``.
+    axis:
+        Rotation axis in the world frame (normalised here), right-hand rule.
+    period:
+        Seconds per revolution.
+    """
+
+    name: ClassVar[str] = "constant_rate"
+
+    segment: str = "upper_arm"
+    axis: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    period: float = 4.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.segment not in SEGMENTS:
+            raise ParameterError(f"segment must be one of {list(SEGMENTS)}, got {self.segment!r}")
+        a = np.asarray(self.axis, dtype=float)
+        if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) == 0:
+            raise ParameterError(f"axis must be 3 finite numbers, not all zero, got {self.axis!r}")
+        object.__setattr__(self, "axis", tuple(float(v) for v in a))
+        _check_positive("period", self.period)
+
+    @property
+    def rate(self) -> float:
+        """Angular rate after the ramp, rad/s."""
+        return 2.0 * math.pi / self.period
+
+    @property
+    def unit_axis(self) -> FloatArray:
+        a = np.asarray(self.axis, dtype=float)
+        return a / np.linalg.norm(a)
+
+    def orientations(self, t: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        angle = self.rate * self.motion_time(t) * self.blend(t)
+        q_rot = quat.from_rotvec(angle[:, None] * self.unit_axis)
+        n = angle.shape[0]
+        if self.segment == "upper_arm":
+            return quat.multiply(q_rot, _Q_UPPER0), quat.multiply(q_rot, _Q_FORE0)
+        return np.tile(_Q_UPPER0, (n, 1)), quat.multiply(q_rot, _Q_FORE0)
+
+
+#: Registered motions: name → class.
+MOTIONS: Mapping[str, type[Motion]] = MappingProxyType(
+    {cls.name: cls for cls in (Sinusoid, Elevation, FlexionExtension, Static, ConstantRate)}
+)
+
+
+def make_motion(name: str, **params: Any) -> Motion:
+    """Build the motion registered as ``name`` with keyword ``params``.
+
+    Parameters whose value is ``None`` are left at the motion's default. Raises
+    :class:`~fusionlab.errors.ParameterError` for an unknown name (listing the
+    valid ones) or a parameter the motion does not take.
+    """
+    if name not in MOTIONS:
+        raise ParameterError(f"motion must be one of {sorted(MOTIONS)}, got {name!r}")
+    cls = MOTIONS[name]
+    fields = {f.name for f in dataclasses.fields(cls)}
+    given = {k: v for k, v in params.items() if v is not None}
+    for key in given:
+        if key not in fields:
+            raise ParameterError(
+                f"{key} is not used by motion {name!r} (it takes {sorted(fields)})"
+            )
+    return cls(**given)
