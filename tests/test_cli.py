@@ -32,8 +32,8 @@ name = "upper-limb"
     ("est", "extra", "key", "hint"),
     [
         ("strapdwn", "", "estimators[0].name", "strapdown"),
-        ("strapdown", "params = { updat = 'exact' }", "estimators[0].params.updat", "update"),
-        ("strapdown", "params = { update = 3 }", "estimators[0].params.update", "one of"),
+        ("strapdown", "params = { integraton = 'exact' }", "estimators[0].params.integraton", "integration"),
+        ("strapdown", "params = { integration = 3 }", "estimators[0].params.integration", "one of"),
     ],
 )
 def test_bad_scenario_exits_2_with_file_key_and_hint(tmp_path, capsys, est, extra, key, hint):
