@@ -230,3 +230,11 @@ def test_mean_of_one_and_angle_between():
     r = quat.multiply(q, quat.from_rotvec([0.0, 0.4, 0.0]))
     assert quat.angle_between(q, r) == pytest.approx(0.4)
     assert quat.angle_between(q, -r) == pytest.approx(0.4)
+
+
+def test_angle_between_resolves_tiny_angles():
+    p = quat.from_rotvec([1e-9, 0.0, 0.0])
+    assert quat.angle_between(p, quat.IDENTITY) == pytest.approx(1e-9, rel=1e-6)
+    q = quat.from_rotvec([0.3, -0.2, 0.1])
+    assert quat.angle_between(q, -q) == pytest.approx(0.0, abs=1e-15)
+    assert quat.angle_between(q, quat.IDENTITY) == pytest.approx(np.linalg.norm([0.3, -0.2, 0.1]))

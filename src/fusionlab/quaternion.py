@@ -10,6 +10,8 @@ Angles are radians unless a name says ``_deg``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -30,6 +32,15 @@ def multiply(p: ArrayLike, q: ArrayLike) -> FloatArray:
     """Hamilton product ``p ⊗ q`` (apply ``q`` first, then ``p``)."""
     p = as_quat(p)
     q = as_quat(q)
+    if p.ndim == 1 and q.ndim == 1:  # one pair: plain floats are ~10x faster
+        pw, px, py, pz = p.tolist()
+        qw, qx, qy, qz = q.tolist()
+        return np.array([
+            pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+        ])
     pw, px, py, pz = np.moveaxis(p, -1, 0)
     qw, qx, qy, qz = np.moveaxis(q, -1, 0)
     return np.stack(
@@ -52,6 +63,11 @@ def conjugate(q: ArrayLike) -> FloatArray:
 def normalize(q: ArrayLike) -> FloatArray:
     """Scale to unit norm. Raises ``ValueError`` for a zero quaternion."""
     q = as_quat(q)
+    if q.ndim == 1:
+        n1 = math.sqrt(float(np.dot(q, q)))
+        if n1 == 0.0:
+            raise ValueError("cannot normalise a zero quaternion")
+        return q / n1
     n = np.linalg.norm(q, axis=-1, keepdims=True)
     if np.any(n == 0.0):
         raise ValueError("cannot normalise a zero quaternion")
@@ -77,6 +93,11 @@ def rotate(q: ArrayLike, v: ArrayLike) -> FloatArray:
 def from_rotvec(rotvec: ArrayLike) -> FloatArray:
     """Quaternion of the rotation vector ``rotvec`` (axis × angle, rad): ``exp(rotvec/2)``."""
     r = np.asarray(rotvec, dtype=float)
+    if r.shape == (3,):
+        x, y, z = r.tolist()
+        a = math.sqrt(x * x + y * y + z * z)
+        k = 0.5 - a * a / 48.0 if a < 1e-8 else math.sin(0.5 * a) / a
+        return np.array([math.cos(0.5 * a), k * x, k * y, k * z])
     angle = np.linalg.norm(r, axis=-1, keepdims=True)
     half = 0.5 * angle
     # sin(half)/angle, with its series near zero so small rotations stay exact
@@ -101,6 +122,13 @@ def to_rotvec(q: ArrayLike) -> FloatArray:
 def to_matrix(q: ArrayLike) -> FloatArray:
     """Rotation matrix (..., 3, 3) with ``v_world = R @ v_body``."""
     q = normalize(q)
+    if q.ndim == 1:
+        w, x, y, z = q.tolist()
+        return np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ])
     w, x, y, z = np.moveaxis(q, -1, 0)
     return np.stack(
         [
@@ -150,9 +178,13 @@ def from_euler_zyx(angles: ArrayLike) -> FloatArray:
 
 
 def angle_between(p: ArrayLike, q: ArrayLike) -> FloatArray:
-    """Smallest rotation angle (rad) taking ``q`` to ``p``: ``2 acos |<p, q>|``."""
-    dot = np.abs(np.sum(normalize(p) * normalize(q), axis=-1))
-    return 2.0 * np.arccos(np.clip(dot, -1.0, 1.0))
+    """Smallest rotation angle (rad) taking ``q`` to ``p``.
+
+    ``2·atan2(|vec(p ⊗ q*)|, |w(p ⊗ q*)|)``, accurate for tiny angles too (the
+    ``2·acos|<p, q>|`` form loses everything below about 1e-8 rad).
+    """
+    d = multiply(normalize(p), conjugate(normalize(q)))
+    return 2.0 * np.arctan2(np.linalg.norm(d[..., 1:], axis=-1), np.abs(d[..., 0]))
 
 
 def from_two_vectors(world_up_in_body: ArrayLike, world_north_in_body: ArrayLike | None = None) -> FloatArray:

@@ -107,7 +107,7 @@ gyr_noise²`` does not depend on the sample rate: about 1.4 s with the defaults
 for a quiet sensor at rest, about 2.7 s when the accelerometer's own noise is
 0.02 m/s² (it then also moves ``||a||``). The offset estimate acts as the integral
 term of the resulting PI loop, with natural frequency ``≈ gyr_bias_std · g / σ_a``
-(about 0.2 rad/s by default, the offset settling in 10-20 s), again
+(about 1 rad/s by default, the offset settling within seconds), again
 rate-independent. A wrong initial inclination also winds the offset estimate up
 (by about ``gyr_bias_std² / (σ_a/g)² · ∫ error dt``); the iteration, which removes
 a large error quickly, keeps that small. Only the offset's part perpendicular to
@@ -391,7 +391,11 @@ class ZhouHuKF(Estimator):
         A-priori standard deviation of the gyro offset error at each sample, rad/s
         (≥ 0; 0 disables offset estimation). Sets how fast the offset estimate
         adapts (natural frequency ≈ ``gyr_bias_std · gravity / acc_noise`` rad/s).
-        Default 4e-4 rad/s (0.023 °/s): about 0.2 rad/s, offset settled in 10-20 s.
+        Default 2e-3 rad/s (0.11 °/s): about 1 rad/s, offset settled within a few
+        seconds. Chosen on the simulated arm with MTx-like sensors (turn-on bias
+        σ 0.5 °/s): over 60 s of elevation, flexion-extension and the paper's
+        sinusoid (T = 4 s), 25 Hz and 100 Hz, it gave mean inclination RMS errors of
+        2.0-2.7° against 5.9-10.6° for 4e-4 and 2.3-4.3° for 5e-3 to 1e-2.
     acc_noise:
         Standard deviation of one accelerometer sample at rest, m/s² (> 0). Default
         0.02 m/s², about twice the MTx's 0.002 m/s²/√Hz over its 30 Hz bandwidth
@@ -436,7 +440,7 @@ class ZhouHuKF(Estimator):
     def __init__(
         self,
         gyr_noise: float = math.radians(0.1),
-        gyr_bias_std: float = 4e-4,
+        gyr_bias_std: float = 2e-3,
         acc_noise: float = 0.02,
         acc_dynamic_gain: float = 1.0,
         c_a: float = 0.0,
