@@ -9,7 +9,6 @@ from fusionlab import quaternion as quat
 from fusionlab.errors import InputDataError, ParameterError
 from fusionlab.estimators.strapdown import (
     Strapdown,
-    exact_step,
     first_order_step,
     orthonormalize,
 )

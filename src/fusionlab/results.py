@@ -37,7 +37,7 @@ TABLE_ROWS: tuple[tuple[str, str], ...] = (
 #: Rows for orientation-only scenarios (no body model), per sensor target.
 ORIENTATION_METRICS: tuple[str, ...] = ("rms_inclination", "rms_heading", "rms_total")
 
-_DECIMALS = {"deg": 2, "deg/s": 3, "m": 4, "m/s": 5, "1": 3}
+_DECIMALS = {"deg": 2, "deg/s": 3, "m": 3, "m/s": 4, "1": 3}
 _TOOL_DISTRIBUTIONS = ("numpy", "scipy", "filterpy", "ahrs", "pluggy", "h5py")
 
 
@@ -133,13 +133,14 @@ class ScenarioResult:
                     notes.append(f"{est}: failed in {len(failed)} of "
                                  f"{sum(o.estimator == est for o in runs)} runs: " + "; ".join(reasons[:3]))
             n = len({o.repetition for o in runs})
-            title = f"{self.scenario.name} — {src}: mean ± SD over {n} trial{'s' * (n != 1)}"
+            title = f"{self.scenario.name} — {src}: RMS errors and drift, mean ± SD over {n} trial{'s' * (n != 1)}"
             out.append(Table(title, labels, tuple(rows), tuple(notes)))
             tests = self.paired_tests(src)
             if tests:
                 others = tuple(e for e in labels if e != self.scenario.baseline)
-                cells_by_key: dict[tuple[str, str], list[str]] = defaultdict(lambda: ["–"] * len(others))
+                cells_by_key: dict[tuple[str, str], list[str]] = {}
                 for t in tests:
+                    cells_by_key.setdefault((t["target"], t["metric"]), ["–"] * len(others))
                     i = others.index(t["estimator"])
                     p = t["p_value"]
                     cells_by_key[(t["target"], t["metric"])][i] = (
@@ -248,7 +249,7 @@ def _cell(values: Iterable[float], unit: str, n_total: int) -> str:
     d = _DECIMALS.get(unit, 3)
     if s.n == 0:
         return "n/a"
-    text = f"{s.mean:.{d}f}" if s.n == 1 or math.isnan(s.sd) else f"{s.mean:.{d}f} ± {s.sd:.{d}f}"
+    text = f"{s.mean:.{d}f}" if s.n == 1 or math.isnan(s.sd) else f"{s.mean:.{d}f}±{s.sd:.{d}f}"
     if len(vals) < n_total:
         text += f" (n={len(vals)})"
     return text

@@ -46,7 +46,10 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    # wide enough for a comparison table when writing to a file or a pipe
     console = Console(stderr=False)
+    if not console.is_terminal:
+        console = Console(stderr=False, width=200)
     err = Console(stderr=True)
     try:
         return _dispatch(args, console, err)
@@ -106,13 +109,22 @@ def _compare(args: argparse.Namespace, console: Console, err: Console) -> int:
     result = ScenarioResult(scenario, plan)
     outcomes = run_scenario(scenario, plan=plan)
     if not args.quiet:
-        outcomes = progress(outcomes, plan.total, err, describe=lambda o: f"{o.source}: {o.estimator}")
-    for outcome in outcomes:
-        result.outcomes.append(outcome)
+        outcomes = progress(outcomes, plan.total, err, describe=lambda o: f"{o.trial} {o.estimator}")
+    interrupted = False
+    try:
+        for outcome in outcomes:
+            result.outcomes.append(outcome)
+    except KeyboardInterrupt:
+        # keep what has been computed: print and write the finished runs
+        interrupted = True
+        err.print(f"interrupted after {len(result.outcomes)} of {plan.total} runs; "
+                  "reporting the finished ones")
     print_tables(result.tables(), console)
     if args.out:
         paths = result.write(args.out)
         console.print("wrote " + ", ".join(str(p) for p in paths))
+    if interrupted:
+        return 130
     everywhere = {e.label for e in scenario.estimators
                   if all(not o.ok for o in result.outcomes if o.estimator == e.label)}
     if everywhere:

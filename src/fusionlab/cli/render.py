@@ -5,9 +5,17 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator
 from typing import TypeVar
 
+from rich import box
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 from rich.table import Table as RichTable
 
 from ..errors import FusionlabError
@@ -17,6 +25,14 @@ from ..results import Table
 T = TypeVar("T")
 
 _UNITS = {"deg": "°", "deg/s": "°/s", "m": "m", "m/s": "m/s", "1": "", "p": "p"}
+#: Short row labels for the terminal (files keep the metric names).
+_LABELS = {
+    "rms_angle_x": "angle x", "rms_angle_y": "angle y", "rms_angle_z": "angle z",
+    "rms_inclination": "inclination", "rms_heading": "heading", "rms_total": "total angle",
+    "drift_angle": "angle drift", "rms_position": "position", "rms_position_x": "position x",
+    "rms_position_y": "position y", "rms_position_z": "position z", "drift_position": "drift",
+    "correlation": "correlation r",
+}
 
 
 def progress(items: Iterable[T], total: int, console: Console, describe=None) -> Iterator[T]:  # noqa: ANN001
@@ -33,18 +49,22 @@ def progress(items: Iterable[T], total: int, console: Console, describe=None) ->
 
 
 def table(t: Table) -> RichTable:
-    rt = RichTable(title=escape(t.title), title_justify="left", show_lines=False, header_style="bold")
-    rt.add_column("target")
-    rt.add_column("metric")
-    rt.add_column("unit")
-    for c in t.columns:
-        rt.add_column(escape(c), justify="right")
+    rt = RichTable(title=escape(t.title), title_justify="left", box=box.SIMPLE_HEAD,
+                   header_style="bold", pad_edge=False)
+    # numbers are never shortened: every column is at least as wide as its content
+    labels = [_LABELS.get(m, m) for _, m, _, _ in t.rows]
+    rt.add_column("", no_wrap=True, min_width=max((len(r[0]) for r in t.rows), default=0))
+    rt.add_column("", no_wrap=True, min_width=max((len(x) for x in labels), default=0))
+    rt.add_column("", no_wrap=True)
+    for i, c in enumerate(t.columns):
+        width = max([len(c)] + [len(r[3][i]) for r in t.rows])
+        rt.add_column(escape(c), justify="right", no_wrap=True, min_width=width)
     previous = None
     for target, metric, unit, cells in t.rows:
         if previous is not None and target != previous:
             rt.add_section()
-        rt.add_row(target if target != previous else "", metric, _UNITS.get(unit, unit),
-                   *[f"[red]{c}[/red]" if c == "failed" else c for c in cells])
+        rt.add_row(target.replace("_", " ") if target != previous else "", _LABELS.get(metric, metric),
+                   _UNITS.get(unit, unit), *[f"[red]{c}[/red]" if c == "failed" else c for c in cells])
         previous = target
     return rt
 

@@ -79,6 +79,7 @@ from ahrs.filters import EKF, Complementary, Madgwick, Mahony
 
 from .. import quaternion as quat
 from ..errors import InputDataError, ParameterError
+from ..validation import check_bool, check_positive
 from .base import Estimator, FloatArray
 
 __all__ = ["AhrsMadgwick", "AhrsMahony", "AhrsEKF", "AhrsComplementary"]
@@ -91,18 +92,6 @@ _NWU_TO_ENU = quat.from_rotvec(np.array([0.0, 0.0, math.pi / 2]))
 _ENU_TO_NWU = quat.conjugate(_NWU_TO_ENU)
 
 
-def _check_positive(name: str, value: Any, *, allow_zero: bool = False) -> None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if ok:
-        ok = value >= 0 if allow_zero else value > 0
-    if not ok:
-        bound = "≥ 0" if allow_zero else "> 0"
-        raise ParameterError(f"{name} must be a finite number {bound}, got {value!r}")
-
-
-def _check_bool(name: str, value: Any) -> None:
-    if not isinstance(value, bool):
-        raise ParameterError(f"{name} must be true or false, got {value!r}")
 
 
 def _nonzero_rate(gyr: FloatArray) -> FloatArray:
@@ -182,8 +171,8 @@ class AhrsMadgwick(_AhrsAdapter):
 
     def __init__(self, gain: float | None = None, use_magnetometer: bool = False) -> None:
         if gain is not None:
-            _check_positive("gain", gain)
-        _check_bool("use_magnetometer", use_magnetometer)
+            check_positive("gain", gain)
+        check_bool("use_magnetometer", use_magnetometer)
         self.gain = gain
         self.use_magnetometer = use_magnetometer
         self.uses_magnetometer = use_magnetometer
@@ -232,9 +221,9 @@ class AhrsMahony(_AhrsAdapter):
     """
 
     def __init__(self, k_P: float = 1.0, k_I: float = 0.3, use_magnetometer: bool = False) -> None:
-        _check_positive("k_P", k_P)
-        _check_positive("k_I", k_I, allow_zero=True)
-        _check_bool("use_magnetometer", use_magnetometer)
+        check_positive("k_P", k_P)
+        check_positive("k_I", k_I, allow_zero=True)
+        check_bool("use_magnetometer", use_magnetometer)
         self.k_P = k_P
         self.k_I = k_I
         self.use_magnetometer = use_magnetometer
@@ -297,16 +286,16 @@ class AhrsEKF(_AhrsAdapter):
         magnetic_dip: float | None = None,
         use_magnetometer: bool = False,
     ) -> None:
-        _check_positive("var_gyr", var_gyr)
-        _check_positive("var_acc", var_acc)
-        _check_positive("var_mag", var_mag)
+        check_positive("var_gyr", var_gyr)
+        check_positive("var_acc", var_acc)
+        check_positive("var_mag", var_mag)
         if magnetic_dip is not None:
             ok = isinstance(magnetic_dip, (int, float)) and not isinstance(magnetic_dip, bool)
             if not (ok and -90.0 < magnetic_dip < 90.0):
                 raise ParameterError(
                     f"magnetic_dip must be a number of degrees in (-90, 90), got {magnetic_dip!r}"
                 )
-        _check_bool("use_magnetometer", use_magnetometer)
+        check_bool("use_magnetometer", use_magnetometer)
         self.var_gyr = var_gyr
         self.var_acc = var_acc
         self.var_mag = var_mag
@@ -378,10 +367,10 @@ class AhrsComplementary(_AhrsAdapter):
     """
 
     def __init__(self, gain: float = 0.9, use_magnetometer: bool = False) -> None:
-        _check_positive("gain", gain, allow_zero=True)
+        check_positive("gain", gain, allow_zero=True)
         if gain > 1.0:
             raise ParameterError(f"gain must be in [0, 1], got {gain!r}")
-        _check_bool("use_magnetometer", use_magnetometer)
+        check_bool("use_magnetometer", use_magnetometer)
         self.gain = gain
         self.use_magnetometer = use_magnetometer
         self.uses_magnetometer = use_magnetometer

@@ -42,7 +42,7 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from .. import quaternion as quat
 from ..errors import InputDataError, ParameterError

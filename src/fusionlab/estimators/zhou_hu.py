@@ -132,6 +132,7 @@ from numpy.typing import NDArray
 
 from .. import quaternion as quat
 from ..errors import InputDataError, ParameterError
+from ..validation import check_bool, check_number, check_positive
 from .base import Estimator
 from .strapdown import exact_step, skew
 
@@ -355,19 +356,6 @@ def _initial_orientation(acc: FloatArray) -> FloatArray:
     return quat.from_two_vectors(acc, None)
 
 
-def _check_number(name: str, value: object, low: float, high: float, *, low_open: bool,
-                  high_open: bool = True) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ParameterError(f"{name} must be a number, got {value!r}")
-    v = float(value)
-    too_low = v <= low if low_open else v < low
-    too_high = v >= high if high_open else v > high
-    if not math.isfinite(v) or too_low or too_high:
-        lo = "(" if low_open else "["
-        hi = ")" if high_open else "]"
-        raise ParameterError(f"{name} must be in {lo}{low}, {high}{hi}, got {value!r}")
-    return v
-
 
 class ZhouHuKF(Estimator):
     """Zhou & Hu 2010 complementary (error-state) Kalman filter, gyroscope + accelerometer.
@@ -449,17 +437,15 @@ class ZhouHuKF(Estimator):
         iteration_threshold_deg: float = 1.0,
         max_iterations: int = 5,
     ) -> None:
-        inf = math.inf
-        _check_number("gyr_noise", gyr_noise, 0.0, inf, low_open=True)
-        _check_number("gyr_bias_std", gyr_bias_std, 0.0, inf, low_open=False)
-        _check_number("acc_noise", acc_noise, 0.0, inf, low_open=True)
-        _check_number("acc_dynamic_gain", acc_dynamic_gain, 0.0, inf, low_open=False)
-        _check_number("c_a", c_a, 0.0, 1.0, low_open=False)
-        _check_number("gravity", gravity, 0.0, inf, low_open=True)
-        if not isinstance(iterate, (bool, np.bool_)):
-            raise ParameterError(f"iterate must be true or false, got {iterate!r}")
-        _check_number("iteration_threshold_deg", iteration_threshold_deg, 0.0, 180.0,
-                      low_open=True, high_open=False)
+        check_positive("gyr_noise", gyr_noise)
+        check_positive("gyr_bias_std", gyr_bias_std, allow_zero=True)
+        check_positive("acc_noise", acc_noise)
+        check_positive("acc_dynamic_gain", acc_dynamic_gain, allow_zero=True)
+        check_number("c_a", c_a, low=0.0, high=1.0, high_open=True)
+        check_positive("gravity", gravity)
+        check_bool("iterate", iterate)
+        check_number("iteration_threshold_deg", iteration_threshold_deg, low=0.0, high=180.0,
+                     low_open=True)
         if (
             isinstance(max_iterations, bool)
             or not isinstance(max_iterations, numbers.Integral)

@@ -48,18 +48,12 @@ from numpy.typing import ArrayLike
 
 from .. import quaternion as quat
 from ..errors import InputDataError, ParameterError
+from ..validation import check_positive
 from .arm import JOINTS, SEGMENTS, STARTING_POSES, FloatArray, forward_kinematics
 from .base import BodyModel, Pose
 
 _Vec = tuple[float, float, float]
 
-
-def _positive_float(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{name} must be a number, got {value!r}")
-    if not (math.isfinite(value) and value > 0):
-        raise ParameterError(f"{name} must be a positive finite number, got {value!r}")
-    return float(value)
 
 
 def _limit_step(
@@ -131,8 +125,8 @@ class UpperLimb(BodyModel):
         max_step_angle_deg: float = 10.0,
         reference_rate: float = 25.0,
     ):
-        _positive_float("upper_arm_length", upper_arm_length)
-        _positive_float("forearm_length", forearm_length)
+        check_positive("upper_arm_length", upper_arm_length)
+        check_positive("forearm_length", forearm_length)
         if starting_pose not in STARTING_POSES:
             known = ", ".join(repr(k) for k in STARTING_POSES)
             raise ParameterError(f"starting_pose must be one of {known}, got {starting_pose!r}")
@@ -140,11 +134,11 @@ class UpperLimb(BodyModel):
             raise ParameterError(
                 f"limit_displacement must be true or false, got {limit_displacement!r}"
             )
-        if _positive_float("max_step_angle_deg", max_step_angle_deg) > 180.0:
+        if check_positive("max_step_angle_deg", max_step_angle_deg) > 180.0:
             raise ParameterError(
                 f"max_step_angle_deg must be in (0, 180], got {max_step_angle_deg!r}"
             )
-        _positive_float("reference_rate", reference_rate)
+        check_positive("reference_rate", reference_rate)
         self.upper_arm_length = upper_arm_length
         self.forearm_length = forearm_length
         self.starting_pose = starting_pose

@@ -48,6 +48,7 @@ from scipy.special import expit
 from ... import quaternion as quat
 from ...errors import ParameterError
 from ...kinematics.arm import SEGMENTS, STARTING_POSES
+from ...validation import check_number, check_positive
 
 FloatArray = NDArray[np.float64]
 
@@ -72,19 +73,6 @@ def smooth_step(x: ArrayLike) -> FloatArray:
     return np.where(inside, s, np.where(x >= 1.0, 1.0, 0.0))
 
 
-def _check_positive(name: str, value: float, *, allow_zero: bool = False) -> None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if ok:
-        ok = value >= 0 if allow_zero else value > 0
-    if not ok:
-        need = "a finite number >= 0" if allow_zero else "a finite number > 0"
-        raise ParameterError(f"{name} must be {need}, got {value!r}")
-
-
-def _check_finite(name: str, value: float) -> None:
-    number = isinstance(value, (int, float)) and not isinstance(value, bool)
-    if not (number and math.isfinite(value)):
-        raise ParameterError(f"{name} must be a finite number, got {value!r}")
 
 
 def _times(t: ArrayLike) -> FloatArray:
@@ -143,8 +131,8 @@ class Motion(ABC):
     ramp_duration: float = 1.0
 
     def __post_init__(self) -> None:
-        _check_positive("static_duration", self.static_duration, allow_zero=True)
-        _check_positive("ramp_duration", self.ramp_duration)
+        check_positive("static_duration", self.static_duration, allow_zero=True)
+        check_positive("ramp_duration", self.ramp_duration)
 
     def motion_time(self, t: ArrayLike) -> FloatArray:
         """``τ = t − static_duration``, s."""
@@ -220,16 +208,16 @@ class Sinusoid(Motion):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _check_positive("period", self.period)
-        _check_finite("amplitude_deg", self.amplitude_deg)
+        check_positive("period", self.period)
+        check_number("amplitude_deg", self.amplitude_deg)
         if not 0.0 <= self.amplitude_deg < 90.0:
             raise ParameterError(
                 f"amplitude_deg must be in [0, 90) for motion 'sinusoid', "
                 f"got {self.amplitude_deg!r}"
             )
-        _check_finite("phase", self.phase)
+        check_number("phase", self.phase)
         if self.forearm_phase is not None:
-            _check_finite("forearm_phase", self.forearm_phase)
+            check_number("forearm_phase", self.forearm_phase)
 
     def angles(self, t: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """(N,) Euler angle ψ of the upper arm and of the forearm at ``t``, rad."""
@@ -304,15 +292,15 @@ class Elevation(JointAngleMotion):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _check_positive("period", self.period)
-        _check_finite("amplitude_deg", self.amplitude_deg)
+        check_positive("period", self.period)
+        check_number("amplitude_deg", self.amplitude_deg)
         if not 0.0 <= self.amplitude_deg <= 180.0:
             raise ParameterError(
                 f"amplitude_deg must be in [0, 180] for motion 'elevation', "
                 f"got {self.amplitude_deg!r}"
             )
-        _check_finite("elbow_deg", self.elbow_deg)
-        _check_positive("elbow_amplitude_deg", self.elbow_amplitude_deg, allow_zero=True)
+        check_number("elbow_deg", self.elbow_deg)
+        check_positive("elbow_amplitude_deg", self.elbow_amplitude_deg, allow_zero=True)
         lo = self.elbow_deg - self.elbow_amplitude_deg
         hi = self.elbow_deg + self.elbow_amplitude_deg
         if not (0.0 <= lo and hi <= 180.0):
@@ -359,9 +347,9 @@ class FlexionExtension(JointAngleMotion):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _check_positive("period", self.period)
-        _check_positive("amplitude_deg", self.amplitude_deg, allow_zero=True)
-        _check_finite("center_deg", self.center_deg)
+        check_positive("period", self.period)
+        check_positive("amplitude_deg", self.amplitude_deg, allow_zero=True)
+        check_number("center_deg", self.center_deg)
         lo = self.center_deg - self.amplitude_deg
         hi = self.center_deg + self.amplitude_deg
         if not (0.0 <= lo and hi <= 180.0):
@@ -414,7 +402,7 @@ class ConstantRate(Motion):
         if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) == 0:
             raise ParameterError(f"axis must be 3 finite numbers, not all zero, got {self.axis!r}")
         object.__setattr__(self, "axis", tuple(float(v) for v in a))
-        _check_positive("period", self.period)
+        check_positive("period", self.period)
 
     @property
     def rate(self) -> float:
