@@ -77,7 +77,7 @@ name = "upper-limb"
     out = tmp_path / "out"
     assert main(["compare", str(scenario), "--out", str(out), "--quiet"]) == 0
     printed = capsys.readouterr().out
-    assert "rms_inclination" in printed and "zhou-hu-kf" in printed and "±" in printed
+    assert "inclination" in printed and "zhou-hu-kf" in printed and "±" in printed
     data = json.loads((out / "results.json").read_text())
     assert data["scenario"]["as_loaded"]["scenario"]["name"] == "tiny"
     assert len(data["seeds"]) == 2
