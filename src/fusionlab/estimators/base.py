@@ -65,6 +65,9 @@ def _check_sample(name: str, a: ArrayLike) -> FloatArray:
 class Estimator(ABC):
     """Base class of orientation estimators (see the module docstring)."""
 
+    #: False for a non-causal estimator (a forward-backward smoother) that only works
+    #: in batch; its online :meth:`update` raises.
+    online: ClassVar[bool] = True
     #: True if the estimator cannot run without magnetometer samples.
     requires_magnetometer: ClassVar[bool] = False
     #: True if the estimator uses magnetometer samples when given (9D). A class
@@ -131,6 +134,11 @@ class Estimator(ABC):
         -------
         (4,) quaternion (w, x, y, z), sensor→ENU. A new array each call.
         """
+        if not self.online:
+            raise RuntimeError(
+                f"{type(self).__name__} is non-causal (offline) and has no per-sample update; "
+                "use estimate() on the whole recording"
+            )
         if not hasattr(self, "rate_"):
             raise RuntimeError(f"{type(self).__name__}.update called before reset(rate, q0)")
         g = _check_sample("gyr", gyr)
