@@ -16,6 +16,11 @@ def fusionlab_register_sources(register: Register) -> None:
         "Physics-based simulation of two IMUs on a two-segment arm, with ground truth.",
     )
     register(
+        "broad",
+        "fusionlab.sources.broad_dataset:BroadDataset",
+        "BROAD benchmark trials (IMU + optical reference) with their groups; sample trials built in.",
+    )
+    register(
         "replay",
         "fusionlab.sources.replay:ReplaySource",
         "Recorded files: fusionlab .npz recordings and CSV/TSV with a column mapping.",

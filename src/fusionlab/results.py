@@ -110,46 +110,100 @@ class ScenarioResult:
     # -- summaries ----------------------------------------------------------------
 
     def tables(self) -> list[Table]:
-        """One summary table per source, then one paired-test table per source."""
+        """One summary table per source, then one paired-test table per source.
+
+        A source whose trials carry groups (BROAD) in an orientation-only scenario
+        gets a table of group means instead: rows are metric × group, each cell the
+        mean over the trials of that group (the benchmark's aggregation rule).
+        """
+        out = []
+        for src in (s.label for s in self.scenario.sources):
+            runs = [o for o in self.outcomes if o.source == src]
+            if self.scenario.body_model is None and any(o.groups for o in runs):
+                out.append(self._group_table(src, runs))
+                out.extend(self._tables_for(src, paired_only=True))
+            else:
+                out.extend(self._tables_for(src))
+        return out
+
+    def _group_table(self, src: str, runs: list[RunOutcome]) -> Table:
+        labels = tuple(e.label for e in self.scenario.estimators)
+        groups: list[str] = []
+        for o in sorted(runs, key=lambda o: o.repetition):
+            groups += [g for g in o.groups if g not in groups]
+        metrics = [m for m in ORIENTATION_METRICS
+                   if any(v.metric == m for o in runs for v in o.metrics)]
+        if self.scenario.metrics:
+            metrics = [m for m in metrics if m in self.scenario.metrics]
+        # per trial: mean over the sensors of the trial (BROAD has one)
+        per_trial: dict[tuple[str, str, str], list[float]] = defaultdict(list)
+        for o in runs:
+            for v in o.metrics:
+                per_trial[(o.estimator, o.trial, v.metric)].append(v.value)
+        trial_groups = {o.trial: o.groups for o in runs}
+        rows = []
+        for metric in metrics:
+            for g in groups:
+                trials = [t for t, gs in trial_groups.items() if g in gs]
+                cells = []
+                for est in labels:
+                    vals = [sum(per_trial[(est, t, metric)]) / len(per_trial[(est, t, metric)])
+                            for t in trials if per_trial.get((est, t, metric))]
+                    if not vals:
+                        cells.append("failed")
+                        continue
+                    mean = sum(vals) / len(vals)
+                    cells.append(f"{mean:.2f}" + ("" if len(vals) == len(trials) else f" (n={len(vals)})"))
+                rows.append((metric, f"{g} ({len(trials)})", "deg", tuple(cells)))
+        notes = [f"{est}: failed in {n} of {sum(o.estimator == est for o in runs)} trials: "
+                 + "; ".join(sorted({o.error or '' for o in runs if o.estimator == est and not o.ok})[:3])
+                 for est in labels
+                 if (n := sum(1 for o in runs if o.estimator == est and not o.ok))]
+        notes.append("group (number of trials); each cell: mean over the group's trials of the "
+                     "per-trial RMS error over the movement phases")
+        title = f"{self.scenario.name} — {src}: orientation RMS errors per trial group"
+        return Table(title, labels, tuple(rows), tuple(notes))
+
+    def _tables_for(self, src: str, *, paired_only: bool = False) -> list[Table]:
         values = self._values()
         units = self._units()
         labels = tuple(e.label for e in self.scenario.estimators)
         out = []
-        for src in (s.label for s in self.scenario.sources):
-            keys = self._row_keys(src)
-            runs = [o for o in self.outcomes if o.source == src]
-            notes = []
-            rows = []
-            for target, metric in keys:
-                cells = []
-                for est in labels:
-                    v = list(values.get((src, est, target, metric), {}).values())
-                    cells.append(_cell(v, units.get(metric, ""), len({o.repetition for o in runs})))
-                rows.append((target, metric, units.get(metric, ""), tuple(cells)))
+        keys = self._row_keys(src)
+        runs = [o for o in self.outcomes if o.source == src]
+        notes = []
+        rows = []
+        for target, metric in keys:
+            cells = []
             for est in labels:
-                failed = [o for o in runs if o.estimator == est and not o.ok]
-                if failed:
-                    reasons = sorted({o.error or "" for o in failed})
-                    notes.append(f"{est}: failed in {len(failed)} of "
-                                 f"{sum(o.estimator == est for o in runs)} runs: " + "; ".join(reasons[:3]))
-            n = len({o.repetition for o in runs})
-            title = f"{self.scenario.name} — {src}: RMS errors and drift, mean ± SD over {n} trial{'s' * (n != 1)}"
+                v = list(values.get((src, est, target, metric), {}).values())
+                cells.append(_cell(v, units.get(metric, ""), len({o.repetition for o in runs})))
+            rows.append((target, metric, units.get(metric, ""), tuple(cells)))
+        for est in labels:
+            failed = [o for o in runs if o.estimator == est and not o.ok]
+            if failed:
+                reasons = sorted({o.error or "" for o in failed})
+                notes.append(f"{est}: failed in {len(failed)} of "
+                             f"{sum(o.estimator == est for o in runs)} runs: " + "; ".join(reasons[:3]))
+        n = len({o.repetition for o in runs})
+        title = f"{self.scenario.name} — {src}: RMS errors and drift, mean ± SD over {n} trial{'s' * (n != 1)}"
+        if not paired_only:
             out.append(Table(title, labels, tuple(rows), tuple(notes)))
-            tests = self.paired_tests(src)
-            if tests:
-                others = tuple(e for e in labels if e != self.scenario.baseline)
-                cells_by_key: dict[tuple[str, str], list[str]] = {}
-                for t in tests:
-                    cells_by_key.setdefault((t["target"], t["metric"]), ["–"] * len(others))
-                    i = others.index(t["estimator"])
-                    p = t["p_value"]
-                    cells_by_key[(t["target"], t["metric"])][i] = (
-                        "n/a" if p is None or math.isnan(p) else f"{p:.3g}" + (" *" if p < 0.05 else ""))
-                prow = tuple((tg, mt, "p", tuple(cells_by_key[(tg, mt)])) for tg, mt in keys
-                             if (tg, mt) in cells_by_key)
-                out.append(Table(
-                    f"{src}: paired Wilcoxon signed-rank test against {self.scenario.baseline} (p, two-sided)",
-                    others, prow, ("* p < 0.05, uncorrected for multiple comparisons",)))
+        tests = self.paired_tests(src)
+        if tests:
+            others = tuple(e for e in labels if e != self.scenario.baseline)
+            cells_by_key: dict[tuple[str, str], list[str]] = {}
+            for t in tests:
+                cells_by_key.setdefault((t["target"], t["metric"]), ["–"] * len(others))
+                i = others.index(t["estimator"])
+                p = t["p_value"]
+                cells_by_key[(t["target"], t["metric"])][i] = (
+                    "n/a" if p is None or math.isnan(p) else f"{p:.3g}" + (" *" if p < 0.05 else ""))
+            prow = tuple((tg, mt, "p", tuple(cells_by_key[(tg, mt)])) for tg, mt in keys
+                         if (tg, mt) in cells_by_key)
+            out.append(Table(
+                f"{src}: paired Wilcoxon signed-rank test against {self.scenario.baseline} (p, two-sided)",
+                others, prow, ("* p < 0.05, uncorrected for multiple comparisons",)))
         return out
 
     def paired_tests(self, source: str) -> list[dict[str, Any]]:

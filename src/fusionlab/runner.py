@@ -47,6 +47,8 @@ class RunOutcome:
     metrics: tuple[MetricValue, ...] = ()
     error: str | None = None
     seconds: float = 0.0
+    #: Groups the trial belongs to (``Recording.meta["groups"]``, e.g. BROAD's).
+    groups: tuple[str, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -94,7 +96,17 @@ def initial_orientation(recording: Recording, sensor: str, mode: str) -> FloatAr
                 f"initial_orientation = 'truth' needs the true orientation of sensor {sensor!r}, "
                 f"which recording {recording.name!r} does not have"
             )
-        return np.asarray(truth.sensor_orientations[sensor][0], dtype=float)
+        q = np.asarray(truth.sensor_orientations[sensor], dtype=float)
+        ok = np.all(np.isfinite(q), axis=1)
+        if truth.valid is not None:
+            # invalid reference samples (optical dropouts) carry placeholders
+            ok &= np.asarray(truth.valid, dtype=bool)
+        if not ok.any():
+            raise InputDataError(f"recording {recording.name!r} has no valid true orientation of "
+                                 f"sensor {sensor!r} to start from")
+        # the first valid reference sample; a recording's reference may start late
+        # (BROAD's begins seconds in, while the IMU still rests)
+        return q[int(np.argmax(ok))]
     raise ValueError(f"unknown initial orientation mode {mode!r}")
 
 
@@ -169,6 +181,7 @@ def run_scenario(scenario: Scenario, *, registry: Registry | None = None,
 def _run_one(reg: Registry, scenario: Scenario, source: str, recording: Recording, rep: int,
              seed: int | None, est_spec: ComponentSpec) -> RunOutcome:
     start = time.perf_counter()
+    groups = tuple(str(g) for g in recording.meta.get("groups", ()))
     try:
         estimator = _instantiate(reg, est_spec)
         sensor_q = estimate_sensors(estimator, recording, scenario.initial_orientation)
@@ -176,11 +189,11 @@ def _run_one(reg: Registry, scenario: Scenario, source: str, recording: Recordin
         metrics = evaluate_run(recording, sensor_q, body)
     except Exception as exc:  # noqa: BLE001 - reported in the table, never fatal
         return RunOutcome(source, recording.name, rep, seed, est_spec.label, error=_reason(exc),
-                          seconds=time.perf_counter() - start)
+                          seconds=time.perf_counter() - start, groups=groups)
     if scenario.metrics:
         metrics = [m for m in metrics if m.metric in scenario.metrics]
     return RunOutcome(source, recording.name, rep, seed, est_spec.label, tuple(metrics),
-                      seconds=time.perf_counter() - start)
+                      seconds=time.perf_counter() - start, groups=groups)
 
 
 def _reason(exc: BaseException) -> str:

@@ -1,19 +1,39 @@
-"""Summary statistics and the paired test used to compare estimators.
+"""Summary statistics and the paired tests used to compare estimators.
 
-Both functions take plain sequences of numbers (one value per trial or repetition)
-and treat NaN as a missing value rather than an error: an estimator that diverged
-on one trial should not stop the comparison of the others.
+Every function takes plain numbers (one value per trial or repetition) and treats
+NaN as a missing value rather than an error: an estimator that diverged on one
+trial should not stop the comparison of the others.
+
+* :func:`summarize` — n, mean, SD, median and quartiles of one sample;
+  :func:`bootstrap_mean_ci` — a bootstrap confidence interval of its mean;
+  :func:`describe` / :func:`describe_groups` — both at once, per group.
+* :func:`paired_wilcoxon` — one two-sided Wilcoxon signed-rank test;
+  :func:`pairwise_wilcoxon` — every pair of estimators (or every estimator against a
+  baseline) across trials, with a multiple-comparison correction
+  (:func:`adjust_p_values`: Holm–Bonferroni by default, Benjamini–Hochberg,
+  Bonferroni) and an effect size (:func:`rank_biserial`).
+* :func:`load_trial_groups`, :func:`load_group_definitions` — BROAD's
+  ``trials.json``; :func:`group_means`, :func:`group_means_table` — the
+  benchmark's per-group averages (the mean over the trials of each group).
 """
 
 from __future__ import annotations
 
+import itertools
+import json
+import math
+import os
 import warnings
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
-from .errors import InputDataError
+from .errors import InputDataError, ParameterError
+from .validation import check_number
 
 
 @dataclass(frozen=True)

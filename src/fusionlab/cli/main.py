@@ -30,6 +30,8 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("scenario", type=Path, help="scenario TOML file")
     c.add_argument("--out", type=Path, help="write results.csv, results.json and table.md here")
     c.add_argument("--repetitions", type=int, help="override the scenario's repetitions")
+    c.add_argument("--data", type=Path,
+                   help="read recorded sources from this directory (sets every source's 'path')")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
 
     v = sub.add_parser("validate", help="load and check a scenario file without running it")
@@ -72,12 +74,34 @@ def _load(args: argparse.Namespace):  # noqa: ANN202
     from ..scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    data = getattr(args, "data", None)
+    if data is not None:
+        scenario = _with_data(scenario, data)
     reps = getattr(args, "repetitions", None)
     if reps is not None:
         if reps < 1:
             raise ScenarioError("--repetitions must be at least 1")
         scenario = replace(scenario, repetitions=reps)
     return scenario
+
+
+def _with_data(scenario, data: Path):  # noqa: ANN001, ANN202
+    """The scenario with every source that reads files pointed at ``data``."""
+    from dataclasses import replace
+
+    from ..errors import ScenarioError
+    from ..registry import get_registry
+    from ..scenario.params import signature_params
+
+    reg = get_registry()
+    sources = []
+    for spec in scenario.sources:
+        if "path" in signature_params(reg.load("source", spec.name)):
+            spec = replace(spec, params={**spec.params, "path": str(data)})
+        sources.append(spec)
+    if all(s is t for s, t in zip(sources, scenario.sources, strict=True)):
+        raise ScenarioError("--data given, but no source of this scenario reads files", where=scenario.path)
+    return replace(scenario, sources=tuple(sources))
 
 
 def _dispatch(args: argparse.Namespace, console: Console, err: Console) -> int:

@@ -161,7 +161,12 @@ def _components(ctx: _Ctx, reg: Registry, data: Mapping[str, Any], key: str, kin
         raise ctx.error(key, f"expected an array of tables [[{key}]], got {_show(items)}")
     if required and not items:
         raise ctx.error(key, "needs at least one entry")
-    specs = [_component(ctx, reg, t, f"{key}[{i}]", kind) for i, t in enumerate(items)]
+    specs = []
+    for i, t in enumerate(items):
+        if kind == "estimator" and t.get("name") == "*":
+            specs += _every_estimator(ctx, reg, t, f"{key}[{i}]")
+        else:
+            specs.append(_component(ctx, reg, t, f"{key}[{i}]", kind))
     seen: dict[str, str] = {}
     for s in specs:
         if s.label in seen:
@@ -169,6 +174,25 @@ def _components(ctx: _Ctx, reg: Registry, data: Mapping[str, Any], key: str, kin
                             "give each entry a distinct label")
         seen[s.label] = s.key_path
     return specs
+
+
+def _every_estimator(ctx: _Ctx, reg: Registry, table: Mapping[str, Any], key: str) -> list[ComponentSpec]:
+    """``name = "*"``: every registered estimator at its defaults; an estimator with a
+    ``use_magnetometer`` parameter appears twice, labelled ``"<name> 6D"`` and ``"<name> 9D"``."""
+    ctx.check_keys(table, ("name",), key)
+    out = []
+    for name in reg.names("estimator"):
+        try:
+            cls = reg.load("estimator", name)
+        except FusionlabError as exc:
+            raise ctx.error(f"{key}.name", f"'*' includes {name!r}, which cannot be loaded: {exc.message}",
+                            exc.hint) from None
+        if "use_magnetometer" in P.signature_params(cls):
+            out.append(ComponentSpec("estimator", name, f"{name} 6D", {"use_magnetometer": False}, key))
+            out.append(ComponentSpec("estimator", name, f"{name} 9D", {"use_magnetometer": True}, key))
+        else:
+            out.append(ComponentSpec("estimator", name, name, {}, key))
+    return out
 
 
 def _component(ctx: _Ctx, reg: Registry, table: Mapping[str, Any], key: str, kind: Kind) -> ComponentSpec:
