@@ -99,7 +99,7 @@ class Signal:
 def _n_samples(duration: float, rate: float) -> int:
     if not (duration > 0 and rate > 0):
         raise ValueError(f"duration and rate must be positive, got {duration!r}, {rate!r}")
-    return int(round(duration * rate)) + 1
+    return round(duration * rate) + 1
 
 
 def interval_rates(truth: ArrayLike, rate: float) -> FloatArray:
