@@ -8,6 +8,7 @@ from typing import TypeVar
 from rich import box
 from rich.console import Console
 from rich.markup import escape
+from rich.measure import Measurement
 from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
@@ -69,10 +70,39 @@ def table(t: Table) -> RichTable:
     return rt
 
 
+def _fit(t: Table, console: Console) -> list[Table]:
+    """Split a table's columns into pieces that each fit the console's width."""
+    wide = console.options.update_width(100_000)
+
+    def width(x: Table) -> int:
+        return Measurement.get(console, wide, table(x)).maximum
+
+    if len(t.columns) <= 1 or width(t) <= console.width:
+        return [t]
+    pieces: list[Table] = []
+    start = 0
+    while start < len(t.columns):
+        end = start + 1
+        while end < len(t.columns):
+            if width(_columns(t, start, end + 1)) > console.width:
+                break
+            end += 1
+        pieces.append(_columns(t, start, end))
+        start = end
+    return pieces
+
+
+def _columns(t: Table, start: int, end: int) -> Table:
+    rows = tuple((a, b, c, cells[start:end]) for a, b, c, cells in t.rows)
+    part = f" (columns {start + 1}–{end} of {len(t.columns)})"
+    return Table(t.title + part, t.columns[start:end], rows, t.notes)
+
+
 def print_tables(tables: Iterable[Table], console: Console) -> None:
-    for t in tables:
-        console.print(table(t))
-        for note in t.notes:
+    for whole in tables:
+        for t in _fit(whole, console):
+            console.print(table(t))
+        for note in whole.notes:
             console.print(f"  [yellow]{escape(note)}[/yellow]" if "failed" in note else f"  {escape(note)}")
         console.print()
 
