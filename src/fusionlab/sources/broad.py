@@ -29,16 +29,17 @@ invalid NaN rows; everywhere else it is the file's value, unmodified. Use
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputDataError
 from ..recording import GroundTruth, ImuData, Recording
 
-__all__ = ["load_broad_trial"]
+__all__ = ["broad_recording", "load_broad_trial"]
 
 _SENSOR = "imu"
 # (dataset, trailing shape) read from every trial
@@ -53,18 +54,12 @@ _DATASETS: dict[str, tuple[int, ...]] = {
 _INFO_LINES = 4
 
 
-def _read(h5: Any, name: str, tail: tuple[int, ...], where: str) -> NDArray[Any]:
+def _read(h5: Any, name: str, where: str) -> NDArray[Any]:
     if name not in h5:
         raise InputDataError(
             f"dataset {name!r} is missing", where=where, hint="is this a BROAD trial file?"
         )
-    arr = np.asarray(h5[name][()])
-    if arr.ndim != 1 + len(tail) or arr.shape[1:] != tail:
-        expect = "(N" + "".join(f", {d}" for d in tail) + ")"
-        raise InputDataError(
-            f"dataset {name!r} has shape {arr.shape}, expected {expect}", where=where
-        )
-    return arr
+    return np.asarray(h5[name][()])
 
 
 def load_broad_trial(path: str | os.PathLike[str]) -> Recording:
@@ -85,8 +80,9 @@ def load_broad_trial(path: str | os.PathLike[str]) -> Recording:
         ``valid = movement & isfinite(opt_quat)``; the quaternion is the identity
         where the file has NaN (see the module docstring). ``static_samples`` is 0:
         BROAD does not declare a still period. ``meta`` holds ``source``, ``path``,
-        ``trial``, ``info`` (the first lines of the file's ``info`` attribute) and
-        ``reference_gaps`` (number of NaN reference samples).
+        ``trial``, ``info`` (the first lines of the file's ``info`` attribute),
+        ``reference_gaps`` (number of NaN reference samples) and ``format``
+        (``"broad-hdf5"``).
 
     Raises
     ------
@@ -105,45 +101,114 @@ def load_broad_trial(path: str | os.PathLike[str]) -> Recording:
     except OSError as exc:
         raise InputDataError(f"cannot read the file as HDF5 ({exc})", where=where) from exc
     with h5:
-        data = {name: _read(h5, name, tail, where) for name, tail in _DATASETS.items()}
+        data = {name: _read(h5, name, where) for name in _DATASETS}
         if "sampling_rate" not in h5.attrs:
             raise InputDataError("attribute 'sampling_rate' is missing", where=where)
-        rate = float(np.asarray(h5.attrs["sampling_rate"]).reshape(()))
+        rate = np.asarray(h5.attrs["sampling_rate"])
         info = h5.attrs.get("info", "")
     if isinstance(info, bytes):
         info = info.decode("utf-8", errors="replace")
+    return broad_recording(data, rate, str(info), file, source_format="broad-hdf5")
 
-    n = data["imu_gyr"].shape[0]
-    for name, arr in data.items():
+
+def broad_recording(
+    data: Mapping[str, ArrayLike],
+    sampling_rate: ArrayLike,
+    info: str,
+    file: str | os.PathLike[str],
+    *,
+    source_format: str,
+    item: str = "dataset",
+    extra_meta: Mapping[str, Any] | None = None,
+) -> Recording:
+    """Check BROAD arrays read from any container and build the trial's recording.
+
+    Shared by the HDF5 reader above and the MATLAB ``.mat`` reader
+    (:mod:`fusionlab.sources.formats.broad_mat`), so both give the same recording
+    for the same samples.
+
+    Parameters
+    ----------
+    data:
+        ``imu_gyr`` (N, 3) rad/s, ``imu_acc`` (N, 3) m/s², ``imu_mag`` (N, 3) µT,
+        ``opt_quat`` (N, 4) w-first sensor → ENU (NaN where untracked),
+        ``movement`` (N,) bool.
+    sampling_rate:
+        Hz, a scalar (any shape with one element).
+    info:
+        The trial's free-text description.
+    file:
+        The file read (the recording is named after its stem).
+    source_format:
+        ``meta["format"]``.
+    item:
+        What the container calls an entry, for messages (``"dataset"``,
+        ``"variable"``).
+    extra_meta:
+        More ``meta`` entries.
+
+    Raises
+    ------
+    InputDataError
+        A missing entry, a wrong shape or length, non-finite sensor data or a
+        non-positive rate; the message names the file and the entry.
+    """
+    where = str(file)
+    stem = Path(file).stem
+    arrays: dict[str, NDArray[Any]] = {}
+    for name, tail in _DATASETS.items():
+        if name not in data:
+            raise InputDataError(
+                f"{item} {name!r} is missing", where=where, hint="is this a BROAD trial file?"
+            )
+        arr = np.asarray(data[name])
+        if arr.ndim != 1 + len(tail) or arr.shape[1:] != tail:
+            expect = "(N" + "".join(f", {d}" for d in tail) + ")"
+            raise InputDataError(
+                f"{item} {name!r} has shape {arr.shape}, expected {expect}", where=where
+            )
+        arrays[name] = arr
+    rate_arr = np.asarray(sampling_rate, dtype=float)
+    if rate_arr.size != 1:
+        raise InputDataError(
+            f"'sampling_rate' must be one number, got shape {rate_arr.shape}", where=where
+        )
+    rate = float(rate_arr.reshape(()))
+
+    n = arrays["imu_gyr"].shape[0]
+    for name, arr in arrays.items():
         if arr.shape[0] != n:
             raise InputDataError(
-                f"dataset {name!r} has {arr.shape[0]} samples, imu_gyr has {n}", where=where
+                f"{item} {name!r} has {arr.shape[0]} samples, imu_gyr has {n}", where=where
             )
     if not (np.isfinite(rate) and rate > 0):
-        raise InputDataError(f"attribute 'sampling_rate' must be positive, got {rate}", where=where)
+        what = "attribute" if item == "dataset" else item
+        raise InputDataError(f"{what} 'sampling_rate' must be positive, got {rate}", where=where)
     for name in ("imu_gyr", "imu_acc", "imu_mag"):
-        if not np.all(np.isfinite(data[name])):
-            bad = int(np.argmax(~np.all(np.isfinite(data[name]), axis=1)))
+        if not np.all(np.isfinite(arrays[name])):
+            bad = int(np.argmax(~np.all(np.isfinite(arrays[name]), axis=1)))
             raise InputDataError(
-                f"dataset {name!r} has a non-finite value at sample {bad}", where=where
+                f"{item} {name!r} has a non-finite value at sample {bad}", where=where
             )
 
-    quat = np.array(data["opt_quat"], dtype=float)
+    quat = np.array(arrays["opt_quat"], dtype=float)
     finite = np.all(np.isfinite(quat), axis=1)
     quat[~finite] = (1.0, 0.0, 0.0, 0.0)
-    valid = data["movement"].astype(bool) & finite
+    valid = arrays["movement"].astype(bool) & finite
 
     time = np.arange(n) / rate
-    imu = ImuData(time=time, gyr=data["imu_gyr"], acc=data["imu_acc"], mag=data["imu_mag"])
+    imu = ImuData(time=time, gyr=arrays["imu_gyr"], acc=arrays["imu_acc"], mag=arrays["imu_mag"])
     meta = {
         "source": "broad",
         "path": where,
-        "trial": file.stem,
+        "trial": stem,
         "info": "\n".join(str(info).strip().splitlines()[:_INFO_LINES]),
         "reference_gaps": int(np.count_nonzero(~finite)),
+        "format": source_format,
+        **(extra_meta or {}),
     }
     return Recording(
-        name=file.stem,
+        name=stem,
         rate=rate,
         sensors={_SENSOR: imu},
         truth=GroundTruth(sensor_orientations={_SENSOR: quat}, valid=valid),

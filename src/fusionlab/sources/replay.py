@@ -1,8 +1,25 @@
-"""Replay of recorded trials from files: fusionlab ``.npz`` recordings and CSV/TSV tables.
+"""Replay of recorded trials from files: fusionlab ``.npz``, CSV/TSV, BROAD, Xsens exports.
 
 :class:`ReplaySource` reads one recording per file. ``path`` names a file, a
-directory (every ``.npz``, ``.csv``, ``.tsv`` and ``.txt`` file in it, not
+directory (every file in it with a suffix of the chosen format — for ``"auto"``
+``.npz``, ``.csv``, ``.tsv``, ``.txt``, ``.hdf5``, ``.h5`` and ``.mat`` —, not
 recursive) or a glob pattern; files are replayed in sorted order.
+
+Formats (``format``; ``"auto"`` detects each file by content, then suffix, see
+:mod:`fusionlab.sources.formats`):
+
+* ``"npz"`` — fusionlab recordings (:mod:`fusionlab.recording_io`), returned as saved.
+* ``"csv"`` — delimited text tables with a column mapping (below).
+* ``"broad-hdf5"`` — BROAD benchmark trials (:func:`fusionlab.sources.broad.load_broad_trial`).
+* ``"broad-mat"`` — the same trials as MATLAB v5 or v7.3 files
+  (:mod:`fusionlab.sources.formats.broad_mat`).
+* ``"xsens-ascii"`` — Xsens MT Manager ASCII exports
+  (:mod:`fusionlab.sources.formats.xsens_ascii`), one sensor ``"imu"``.
+
+Every reader's timing goes through :func:`fusionlab.sources.formats.timing.check_timing`:
+its report is ``recording.meta["timing"]``, and gaps, non-uniform sampling or a
+declared rate that disagrees with the samples' own timing by more than 1 % raise a
+:class:`ReplayTimingWarning` naming the file. Nothing is resampled.
 
 ``.npz`` files are fusionlab recordings (see :mod:`fusionlab.recording_io`) and are
 returned exactly as saved. CSV/TSV tables need a column mapping that says which
@@ -17,12 +34,23 @@ Each sensor axis is in the sensor's own frame; a reference quaternion column gro
 (``"<sensor>.quat"``, w, x, y, z) is taken as the sensor-to-world orientation in
 ``world_frame`` and becomes the recording's ground truth.
 
-Timing: with ``time_column`` the rate is estimated from the time stamps (the mean
-interval over the regular intervals), and gaps (an interval longer than
+Table timing: with ``time_column`` the rate is estimated from the time stamps (the
+mean interval over the regular intervals), and gaps (an interval longer than
 :data:`GAP_FACTOR` times the median) or non-uniform sampling (a regular interval
 off the nominal one by more than :data:`JITTER_TOLERANCE`) are reported in
-``recording.meta["time"]`` and as a :class:`ReplayTimingWarning`. The samples are
-not resampled or interpolated.
+``recording.meta["timing"]`` (also under its older name ``meta["time"]``) and as a
+:class:`ReplayTimingWarning`. A declared rate — ``nominal_rate``, or a
+``rate: 25 Hz``-like text in the skipped ``header_rows`` — is checked against the
+time stamps. The samples are not resampled or interpolated.
+
+Table defects, each an :class:`~fusionlab.errors.InputDataError` naming the file and
+line: a short row, a non-numeric cell, and sensor cells that are empty or NaN (a
+"NaN row": every such line is listed; sensor samples are never NaN in a
+recording, and rows are not dropped). The one row that is dropped: a **last** line
+cut short with no final line break (a truncated file) — with a
+:class:`~fusionlab.sources.formats.ReplayFormatWarning` and ``meta["truncated"]``
+naming the line. Reference cells that are empty/NaN/zero mark the sample invalid
+(``invalid_reference``), as does a 0 in ``valid_column``.
 """
 
 from __future__ import annotations
@@ -44,18 +72,41 @@ from ..errors import InputDataError, ParameterError
 from ..quaternion import normalize
 from ..recording import GroundTruth, ImuData, Recording, SensorPlacement
 from ..recording_io import load_recording
+from ..validation import check_bool
 from .base import Source
+from .broad import load_broad_trial
+from .formats import FORMAT_SUFFIXES, ReplayFormatWarning, detect_format
+from .formats.broad_mat import read_broad_mat
+from .formats.timing import (
+    GAP_FACTOR,
+    JITTER_TOLERANCE,
+    MAX_LISTED_GAPS,
+    ReplayTimingWarning,
+    check_timing,
+    compare_rates,
+)
+from .formats.xsens_ascii import read_xsens_ascii
+
+__all__ = [
+    "GAP_FACTOR",
+    "JITTER_TOLERANCE",
+    "MAX_LISTED_GAPS",
+    "STANDARD_GRAVITY",
+    "ReplayFormatWarning",
+    "ReplaySource",
+    "ReplayTimingWarning",
+]
 
 #: m/s² per g (standard gravity, the definition of the unit "g").
 STANDARD_GRAVITY = 9.80665
-#: An interval longer than this many median intervals is a gap.
-GAP_FACTOR = 1.5
-#: A regular interval further than this fraction from the nominal one is jitter.
-JITTER_TOLERANCE = 0.1
-#: File suffixes picked up from a directory.
+#: File suffixes picked up from a directory for tables.
 TABLE_SUFFIXES = (".csv", ".tsv", ".txt")
-#: At most this many gaps are itemised in ``meta["time"]["gaps"]``.
-MAX_LISTED_GAPS = 50
+#: File suffixes picked up from a directory with ``format = "auto"``.
+AUTO_SUFFIXES = (".npz", *TABLE_SUFFIXES, ".hdf5", ".h5", ".mat")
+#: At most this many NaN rows are listed in an error message.
+MAX_LISTED_ROWS = 10
+#: Sensor name of the single-IMU formats (BROAD, Xsens exports).
+SINGLE_SENSOR = "imu"
 
 # unit name -> factor to fusionlab's unit
 _UNITS: dict[str, dict[str, float]] = {
@@ -66,16 +117,15 @@ _UNITS: dict[str, dict[str, float]] = {
 _TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6}
 _DELIMITER_ALIASES = {"comma": ",", "semicolon": ";", "tab": "\t", "whitespace": "whitespace"}
 _INVALID_REFERENCE = ("zero-or-nan", "nan", "zero", "none")
-_FORMATS = ("auto", "npz", "csv")
+_FORMATS = ("auto", "npz", "csv", "broad-hdf5", "broad-mat", "xsens-ascii")
+_XSENS_FRAMES = ("auto", "ENU", "NED", "NWU")
+# a rate declared in a table's banner: "rate: 25 Hz", "Sample rate, 100.0Hz", ...
+_BANNER_RATE = re.compile(r"rate\b[^0-9\n]{0,16}?([0-9]+(?:\.[0-9]*)?)\s*hz", re.IGNORECASE)
 _KINDS = {"gyr": 3, "acc": 3, "mag": 3, "quat": 4}
 _AUTO_COLUMN = re.compile(
     r"^(?P<sensor>[A-Za-z0-9_\-]+?)[._](?P<kind>gyr|acc|mag|quat)[._]?(?P<axis>[xyzw])$",
     re.IGNORECASE,
 )
-
-
-class ReplayTimingWarning(UserWarning):
-    """Time stamps of a replayed table with gaps or non-uniform intervals."""
 
 
 def _is_int(x: Any) -> bool:
@@ -92,7 +142,7 @@ def _split_key(key: str) -> tuple[str, str]:
 
 
 class ReplaySource(Source):
-    """Recorded trials from ``.npz`` recordings or CSV/TSV tables, one recording per file.
+    """Recorded trials from files (npz, CSV/TSV, BROAD HDF5/.mat, Xsens ASCII), one per file.
 
     Parameters
     ----------
@@ -101,8 +151,9 @@ class ReplaySource(Source):
         glob pattern (``"data/trial*.csv"``, ``**`` allowed). ``~`` is expanded;
         relative paths are relative to the working directory.
     format:
-        ``"npz"``, ``"csv"`` (any delimited text table) or ``"auto"`` (default:
-        by suffix, ``.npz`` or ``.csv``/``.tsv``/``.txt``, else by content).
+        ``"npz"``, ``"csv"`` (any delimited text table), ``"broad-hdf5"``,
+        ``"broad-mat"``, ``"xsens-ascii"`` or ``"auto"`` (default: each file by its
+        content, then its suffix; see :func:`fusionlab.sources.formats.detect_format`).
     delimiter:
         Table delimiter: ``"auto"`` (default: tab, semicolon, comma or whitespace,
         tried in that order on the header line), a single character, or one of
@@ -115,7 +166,15 @@ class ReplaySource(Source):
         it. Give either ``time_column`` or ``rate`` for a table.
     rate:
         Sample rate, Hz, for a table without a time column (time stamps are then
-        ``k / rate``).
+        ``k / rate``). For an Xsens export it overrides the export's
+        ``Update Rate`` (a disagreement of more than 1 % is warned about). Not used
+        by ``.npz`` and BROAD files, whose rate is part of the file.
+    nominal_rate:
+        Rate, Hz, the recording device was set to, for a table with
+        ``time_column``: checked against the time stamps (more than 1 % apart: a
+        :class:`ReplayTimingWarning` and ``meta["timing"]["rate_mismatch"]``); the
+        recording keeps the rate estimated from the time stamps. Default: a rate
+        written in the skipped ``header_rows`` (``"rate: 25 Hz"``), if any.
     time_unit:
         Unit of ``time_column``: ``"s"`` (default), ``"ms"`` or ``"us"``.
     columns:
@@ -135,23 +194,44 @@ class ReplaySource(Source):
         zero, or any of them NaN/empty), ``"nan"``, ``"zero"``, or ``"none"``
         (every reference sample must be valid). Invalid rows hold NaN; valid ones
         are normalised.
+    valid_column:
+        Table column marking valid reference samples (non-zero / ``true``) and
+        invalid ones (``0`` / ``false``, e.g. an optical marker's occlusion flag);
+        combined with ``invalid_reference`` in ``truth.valid``. Needs reference
+        columns.
     static_samples:
         Number of samples at the start during which the subject holds the
-        starting pose still (default 0). Tables only; ``.npz`` recordings carry
+        starting pose still (default 0). Not for ``.npz`` recordings, which carry
         their own.
     segments:
         Table sensor name → body segment name, for each sensor's placement
         (default: no placement).
     world_frame:
-        Name of the world frame the reference quaternions refer to (default
-        ``"ENU"``).
+        Name of the world frame the reference quaternions of a table refer to
+        (default ``"ENU"``).
+    xsens_orientation_as_reference:
+        Xsens exports: use the exported orientation (Xsens' own filter) as the
+        reference ``truth.sensor_orientations["imu"]``, converted to ENU (default
+        ``False``: no reference).
+    xsens_world_frame:
+        Xsens exports: global frame of the exported orientation, ``"auto"``
+        (default: the export's ``// Coordinate system:`` line, else NWU for legacy
+        ``Counter`` exports and ENU for ``PacketCounter`` ones), ``"ENU"``,
+        ``"NED"`` or ``"NWU"``.
+    xsens_mag_field_strength:
+        Xsens exports: µT magnitude of the earth field the magnetometer output is
+        normalised to; without it the magnetometer stays in normalised units
+        (``meta["units"]["mag"] == "a.u."``).
 
     Notes
     -----
-    The table options apply to CSV/TSV files only; ``.npz`` recordings are
-    returned as saved, with their own name. A table's recording is named after
-    the file stem. Every parameter is a TOML type (string, integer, float, array
-    or table); ``None`` defaults are expressed by leaving the key out.
+    The table options apply to CSV/TSV files only; ``units`` (gyr, acc, mag),
+    ``segments`` (sensor ``"imu"``) and ``static_samples`` also apply to Xsens
+    exports, ``segments`` and ``static_samples`` to BROAD files. ``.npz``
+    recordings are returned as saved, with their own name; every other file's
+    recording is named after the file stem. Every parameter is a TOML type
+    (string, integer, float, boolean, array or table); ``None`` defaults are
+    expressed by leaving the key out.
     """
 
     stochastic = False
@@ -159,18 +239,25 @@ class ReplaySource(Source):
     def __init__(
         self,
         path: str,
-        format: Literal["auto", "npz", "csv"] = "auto",  # noqa: A002 - the parameter's natural name in a scenario
+        format: Literal[  # the parameter's natural name in a scenario
+            "auto", "npz", "csv", "broad-hdf5", "broad-mat", "xsens-ascii"
+        ] = "auto",
         delimiter: str = "auto",
         header_rows: int = 0,
         time_column: str | None = None,
         rate: float | None = None,
+        nominal_rate: float | None = None,
         time_unit: Literal["s", "ms", "us", "µs"] = "s",
         columns: Mapping[str, Sequence[str]] | None = None,
         units: Mapping[str, str] | None = None,
         invalid_reference: Literal["zero-or-nan", "nan", "zero", "none"] = "zero-or-nan",
+        valid_column: str | None = None,
         static_samples: int = 0,
         segments: Mapping[str, str] | None = None,
         world_frame: str = "ENU",
+        xsens_orientation_as_reference: bool = False,
+        xsens_world_frame: Literal["auto", "ENU", "NED", "NWU"] = "auto",
+        xsens_mag_field_strength: float | None = None,
     ) -> None:
         self.path = path
         self.format = format
@@ -178,13 +265,18 @@ class ReplaySource(Source):
         self.header_rows = header_rows
         self.time_column = time_column
         self.rate = rate
+        self.nominal_rate = nominal_rate
         self.time_unit = time_unit
         self.columns = columns
         self.units = units
         self.invalid_reference = invalid_reference
+        self.valid_column = valid_column
         self.static_samples = static_samples
         self.segments = segments
         self.world_frame = world_frame
+        self.xsens_orientation_as_reference = xsens_orientation_as_reference
+        self.xsens_world_frame = xsens_world_frame
+        self.xsens_mag_field_strength = xsens_mag_field_strength
         self._validate()
 
     # -- parameter validation -----------------------------------------------------
@@ -220,6 +312,26 @@ class ReplaySource(Source):
             )
         if self.format == "csv" and self.rate is None and self.time_column is None:
             raise ParameterError("format='csv' needs time_column or rate")
+        for name in ("nominal_rate", "xsens_mag_field_strength"):
+            value = getattr(self, name)
+            if value is not None and not (_is_number(value) and math.isfinite(value) and value > 0):
+                unit = "Hz" if name == "nominal_rate" else "µT"
+                raise ParameterError(f"{name} must be a positive number of {unit}, got {value!r}")
+        if self.nominal_rate is not None and self.time_column is None:
+            raise ParameterError(
+                "nominal_rate is checked against time stamps: it needs time_column "
+                "(use rate for a table without time stamps)"
+            )
+        if self.valid_column is not None and (
+            not isinstance(self.valid_column, str) or not self.valid_column
+        ):
+            raise ParameterError(f"valid_column must be a column name, got {self.valid_column!r}")
+        check_bool("xsens_orientation_as_reference", self.xsens_orientation_as_reference)
+        if self.xsens_world_frame not in _XSENS_FRAMES:
+            raise ParameterError(
+                f"xsens_world_frame must be one of {', '.join(_XSENS_FRAMES)}; "
+                f"got {self.xsens_world_frame!r}"
+            )
         if self.time_unit not in _TIME_UNITS:
             raise ParameterError(
                 f"time_unit must be one of {', '.join(_TIME_UNITS)}; got {self.time_unit!r}"
@@ -328,9 +440,7 @@ class ReplaySource(Source):
             return found
         p = Path(text)
         if p.is_dir():
-            suffixes = {"npz": (".npz",), "csv": TABLE_SUFFIXES}.get(
-                self.format, (".npz", *TABLE_SUFFIXES)
-            )
+            suffixes = FORMAT_SUFFIXES.get(self.format, AUTO_SUFFIXES)
             found = sorted(f for f in p.iterdir() if f.is_file() and f.suffix.lower() in suffixes)
             if not found:
                 raise InputDataError(f"directory holds no {'/'.join(suffixes)} files", where=text)
@@ -354,37 +464,71 @@ class ReplaySource(Source):
         fmt = self._format_of(f)
         if fmt == "npz":
             return load_recording(f)
-        return self._load_table(f)
+        if fmt == "csv":
+            return self._load_table(f)
+        if fmt == "xsens-ascii":
+            return self._load_xsens(f)
+        return self._load_broad(f, fmt)
 
     # -- format detection ---------------------------------------------------------
 
     def _format_of(self, f: Path) -> str:
         if self.format != "auto":
             return self.format
-        suffix = f.suffix.lower()
-        if suffix == ".npz":
-            return "npz"
-        if suffix in TABLE_SUFFIXES:
-            return "csv"
+        return detect_format(f)
+
+    # -- single-IMU formats ---------------------------------------------------------
+
+    def _placement(self) -> SensorPlacement | None:
+        segment = (self.segments or {}).get(SINGLE_SENSOR)
+        return SensorPlacement(segment) if segment else None
+
+    def _load_broad(self, f: Path, fmt: str) -> Recording:
+        where = str(f)
+        rec = load_broad_trial(f) if fmt == "broad-hdf5" else read_broad_mat(f)
+        timing = check_timing(
+            where, n=rec.n_samples, declared_rate=rec.rate, rate_origin="the file's sampling_rate"
+        )
+        meta = {**rec.meta, "file": where, "timing": timing.report}
+        if self.rate is not None:
+            meta["rate_parameter_ignored"] = float(self.rate)
+            warnings.warn(
+                f"{where}: the rate parameter ({self.rate} Hz) is not used for BROAD files; "
+                f"the file's sampling_rate is {rec.rate:.6g} Hz",
+                ReplayFormatWarning,
+                stacklevel=3,
+            )
+        imu = rec.sensors[SINGLE_SENSOR]
+        placement = self._placement()
+        sensors = dict(rec.sensors)
+        if placement is not None:
+            sensors[SINGLE_SENSOR] = ImuData(
+                time=imu.time, gyr=imu.gyr, acc=imu.acc, mag=imu.mag, placement=placement
+            )
         try:
-            with open(f, "rb") as fh:
-                head = fh.read(4096)
-        except OSError as exc:
-            raise InputDataError(f"cannot read the file ({exc})", where=str(f)) from exc
-        if head.startswith(b"PK\x03\x04"):
-            return "npz"
-        if head and b"\x00" not in head:
-            try:
-                text = head.decode("utf-8")
-            except UnicodeDecodeError as exc:
-                # a multi-byte character cut by the 4096-byte read is still text
-                text = head[: exc.start].decode("utf-8") if exc.start > len(head) - 4 else ""
-            if text and ("\n" in text or any(c in text for c in ",;\t")):
-                return "csv"
-        raise InputDataError(
-            "cannot tell whether this file is an .npz recording or a CSV/TSV table",
-            where=str(f),
-            hint="set format = 'npz' or format = 'csv'",
+            return Recording(
+                name=rec.name,
+                rate=rec.rate,
+                sensors=sensors,
+                static_samples=self.static_samples,
+                truth=rec.truth,
+                world_frame=rec.world_frame,
+                meta=meta,
+            )
+        except InputDataError as exc:
+            raise InputDataError(exc.message, where=where, hint=exc.hint) from exc
+
+    def _load_xsens(self, f: Path) -> Recording:
+        return read_xsens_ascii(
+            f,
+            rate=self.rate,
+            units=self.units,
+            mag_field_strength=self.xsens_mag_field_strength,
+            orientation_as_reference=self.xsens_orientation_as_reference,
+            world_frame=self.xsens_world_frame,
+            sensor=SINGLE_SENSOR,
+            placement=self._placement(),
+            static_samples=self.static_samples,
         )
 
     # -- tables -------------------------------------------------------------------
@@ -411,6 +555,7 @@ class ReplaySource(Source):
         except OSError as exc:
             raise InputDataError(f"cannot read the file ({exc})", where=where) from exc
         lines = text.splitlines()
+        ends_with_newline = text.endswith(("\n", "\r"))
 
         h = self.header_rows
         while h < len(lines) and not lines[h].strip():
@@ -440,15 +585,55 @@ class ReplaySource(Source):
                 f"no data lines after the header (line {header_line})", where=where
             )
 
-        mapping = self._mapping_for(header, where, header_line)
+        mapping = self._mapping_for(header, where, header_line, lines[h], delim)
         positions: dict[str, int] = {}
         for name in [self.time_column] if self.time_column else []:
-            positions[name] = self._find_column(name, "time_column", header, where, header_line)
+            positions[name] = self._find_column(
+                name, "time_column", header, where, header_line, lines[h], delim
+            )
         for key, names in mapping.items():
             for name in names:
                 positions[name] = self._find_column(
-                    name, f"columns[{key!r}]", header, where, header_line
+                    name, f"columns[{key!r}]", header, where, header_line, lines[h], delim
                 )
+        if self.valid_column is not None:
+            if not any(k.endswith(".quat") for k in mapping):
+                raise InputDataError(
+                    f"valid_column {self.valid_column!r} marks reference samples, but no "
+                    "reference ('<sensor>.quat') columns are mapped",
+                    where=where,
+                )
+            positions[self.valid_column] = self._find_column(
+                self.valid_column, "valid_column", header, where, header_line, lines[h], delim
+            )
+
+        # a last line cut short without a line break is a truncated file: drop that row
+        truncated: dict[str, Any] | None = None
+        if not ends_with_newline:
+            lineno, row = data[-1]
+            short = len(row) < len(header)
+            malformed = False
+            for j in positions.values():
+                cell = row[j] if j < len(row) else ""
+                try:
+                    float(cell)
+                except ValueError:
+                    malformed = True
+            if short or malformed:
+                truncated = {"line": lineno, "fields": len(row), "expected": len(header)}
+                data.pop()
+                warnings.warn(
+                    f"{where}: the last line (line {lineno}, {len(row)} of {len(header)} "
+                    "fields) has no line break and is cut short or malformed (a truncated "
+                    f"file?); it is dropped, {len(data)} complete row(s) kept",
+                    ReplayFormatWarning,
+                    stacklevel=4,
+                )
+                if not data:
+                    raise InputDataError(
+                        f"no complete data line after the header (line {header_line})",
+                        where=where,
+                    )
 
         need = max(positions.values()) + 1
         for lineno, row in data:
@@ -494,13 +679,35 @@ class ReplaySource(Source):
             return out * scale if scale != 1.0 else out
 
         n = len(data)
+        line_numbers = [ln for ln, _ in data]
+        banner_rate = self._banner_rate(lines[: self.header_rows])
         if self.time_column is not None:
             t = column(self.time_column, allow_nan=False) * _TIME_UNITS[self.time_unit]
-            rate, timing = self._timing(t, [ln for ln, _ in data], where)
+            if self.nominal_rate is not None:
+                declared, origin = float(self.nominal_rate), "the nominal_rate parameter"
+            elif banner_rate is not None:
+                declared, origin = banner_rate
+            else:
+                declared, origin = None, None
+            result = check_timing(
+                where,
+                n=n,
+                time=t,
+                declared_rate=declared,
+                rate_origin=origin,
+                lines=line_numbers,
+            )
+            rate, timing = result.rate, result.report
+            legacy_time: dict[str, Any] = timing
         elif self.rate is not None:
             rate = float(self.rate)
-            t = np.arange(n) / rate
-            timing = {"source": "rate", "rate": rate}
+            result = check_timing(where, n=n, declared_rate=rate, rate_origin="the rate parameter")
+            t, timing = result.time, result.report
+            legacy_time = {"source": "rate", "rate": rate}
+            if banner_rate is not None:
+                timing["rate_mismatch"] = compare_rates(
+                    banner_rate[0], banner_rate[1], rate, "the rate parameter", where
+                )
         else:
             raise InputDataError(
                 "a table needs time stamps: set time_column (or rate for a fixed rate)",
@@ -509,17 +716,25 @@ class ReplaySource(Source):
 
         units = {ch: (self.units or {}).get(ch, next(iter(_UNITS[ch]))) for ch in _UNITS}
         scale = {ch: _UNITS[ch][units[ch]] for ch in _UNITS}
+        sensor_keys = [k for k in mapping if not k.endswith(".quat")]
+        raw = {k: block(k, allow_nan=True) for k in sensor_keys}
+        self._refuse_nan_rows(raw, mapping, positions, data, where)
         sensors: dict[str, ImuData] = {}
         references: dict[str, np.ndarray] = {}
         valid = np.ones(n, dtype=bool)
         segments = self.segments or {}
+
+        def scaled(key: str) -> np.ndarray:
+            ch = _split_key(key)[1]
+            return raw[key] * scale[ch] if scale[ch] != 1.0 else raw[key]
+
         for sensor in dict.fromkeys(_split_key(k)[0] for k in mapping):
             placement = SensorPlacement(segments[sensor]) if sensor in segments else None
             sensors[sensor] = ImuData(
                 time=t,
-                gyr=block(f"{sensor}.gyr", scale["gyr"]),
-                acc=block(f"{sensor}.acc", scale["acc"]),
-                mag=block(f"{sensor}.mag", scale["mag"]) if f"{sensor}.mag" in mapping else None,
+                gyr=scaled(f"{sensor}.gyr"),
+                acc=scaled(f"{sensor}.acc"),
+                mag=scaled(f"{sensor}.mag") if f"{sensor}.mag" in mapping else None,
                 placement=placement,
             )
             if f"{sensor}.quat" in mapping:
@@ -528,9 +743,18 @@ class ReplaySource(Source):
                 )
                 references[sensor] = q
                 valid &= ok
+        marked_invalid = 0
+        if self.valid_column is not None:
+            flags = self._flags(self.valid_column, positions[self.valid_column], data, where)
+            marked_invalid = int(np.count_nonzero(~flags))
+            for sensor, q in references.items():
+                q = q.copy()
+                q[~flags] = np.nan
+                references[sensor] = q
+            valid &= flags
         truth = GroundTruth(sensor_orientations=references, valid=valid) if references else None
 
-        meta = {
+        meta: dict[str, Any] = {
             "source": "replay",
             "file": where,
             "format": "csv",
@@ -538,10 +762,14 @@ class ReplaySource(Source):
             "header_line": header_line,
             "columns": {k: list(v) for k, v in mapping.items()},
             "units": units,
-            "time": timing,
+            "time": legacy_time,
+            "timing": timing,
+            "truncated": truncated,
         }
         if references:
             meta["invalid_reference_samples"] = int(n - valid.sum())
+        if self.valid_column is not None:
+            meta["valid_column"] = {"name": self.valid_column, "marked_invalid": marked_invalid}
         try:
             return Recording(
                 name=f.stem,
@@ -555,7 +783,72 @@ class ReplaySource(Source):
         except InputDataError as exc:
             raise InputDataError(exc.message, where=where, hint=exc.hint) from exc
 
-    def _mapping_for(self, header: list[str], where: str, header_line: int) -> dict[str, list[str]]:
+    @staticmethod
+    def _banner_rate(banner: list[str]) -> tuple[float, str] | None:
+        """A rate written in the skipped header lines, with its origin, or ``None``."""
+        for i, line in enumerate(banner):
+            m = _BANNER_RATE.search(line)
+            if m:
+                return float(m.group(1)), f"header line {i + 1} ({line.strip()!r})"
+        return None
+
+    @staticmethod
+    def _refuse_nan_rows(
+        raw: dict[str, np.ndarray],
+        mapping: dict[str, list[str]],
+        positions: dict[str, int],
+        data: list[tuple[int, list[str]]],
+        where: str,
+    ) -> None:
+        """Raise, listing every line, if any sensor cell is empty or not finite."""
+        bad = np.zeros(len(data), dtype=bool)
+        for values in raw.values():
+            bad |= ~np.all(np.isfinite(values), axis=1)
+        if not bad.any():
+            return
+        rows = np.flatnonzero(bad)
+        i = int(rows[0])
+        key, axis = next(
+            (k, a) for k, v in raw.items() for a in range(3) if not np.isfinite(v[i, a])
+        )
+        name = mapping[key][axis]
+        shown = data[i][1][positions[name]]
+        listed = ", ".join(str(data[r][0]) for r in rows[:MAX_LISTED_ROWS])
+        more = ", ..." if rows.size > MAX_LISTED_ROWS else ""
+        raise InputDataError(
+            f"line {data[i][0]}, column {name!r}: {shown!r} is not a finite number; "
+            f"{rows.size} row(s) have empty or NaN sensor values (lines {listed}{more})",
+            where=where,
+            hint="sensor samples cannot be NaN; remove or repair these rows",
+        )
+
+    @staticmethod
+    def _flags(name: str, j: int, data: list[tuple[int, list[str]]], where: str) -> np.ndarray:
+        out = np.empty(len(data), dtype=bool)
+        for i, (lineno, row) in enumerate(data):
+            cell = row[j].strip().lower()
+            if cell in ("true", "yes"):
+                out[i] = True
+                continue
+            if cell in ("false", "no"):
+                out[i] = False
+                continue
+            try:
+                value = float(cell)
+            except ValueError:
+                value = math.nan
+            if not math.isfinite(value):
+                raise InputDataError(
+                    f"line {lineno}, column {name!r} (valid_column): {row[j]!r} is not a flag "
+                    "(0/1 or true/false)",
+                    where=where,
+                )
+            out[i] = value != 0.0
+        return out
+
+    def _mapping_for(
+        self, header: list[str], where: str, header_line: int, raw: str = "", delim: str = ","
+    ) -> dict[str, list[str]]:
         if self.columns is not None:
             return {k: list(v) for k, v in self.columns.items()}
         groups: dict[str, dict[str, str]] = {}
@@ -577,12 +870,21 @@ class ReplaySource(Source):
                 f"no columns parameter given and the header (line {header_line}) has no columns "
                 "named like 'upper_arm.gyr.x' or 'upper_arm_gyr_x'",
                 where=where,
-                hint="set columns = {'<sensor>.gyr' = [x, y, z], '<sensor>.acc' = [x, y, z]}",
+                hint=_delimiter_hint(header, raw, delim)
+                or "set columns = {'<sensor>.gyr' = [x, y, z], '<sensor>.acc' = [x, y, z]}",
             )
         return mapping
 
     @staticmethod
-    def _find_column(name: str, param: str, header: list[str], where: str, header_line: int) -> int:
+    def _find_column(
+        name: str,
+        param: str,
+        header: list[str],
+        where: str,
+        header_line: int,
+        raw: str = "",
+        delim: str = ",",
+    ) -> int:
         hits = [j for j, h in enumerate(header) if h == name]
         if len(hits) == 1:
             return hits[0]
@@ -593,7 +895,10 @@ class ReplaySource(Source):
                 where=where,
             )
         close = get_close_matches(name, header, n=3, cutoff=0.5)
-        if close:
+        wrong = _delimiter_hint(header, raw, delim)
+        if wrong:
+            hint = wrong
+        elif close:
             hint = "closest columns: " + ", ".join(repr(c) for c in close)
         else:
             shown = ", ".join(repr(c) for c in header[:12]) + (", ..." if len(header) > 12 else "")
@@ -635,63 +940,16 @@ class ReplaySource(Source):
             out[~invalid] = normalize(q[~invalid])
         return out, ~invalid
 
-    @staticmethod
-    def _timing(t: np.ndarray, line_numbers: list[int], where: str) -> tuple[float, dict[str, Any]]:
-        if len(t) < 2:
-            raise InputDataError(
-                "need at least 2 samples to estimate the rate from time stamps", where=where
+
+def _delimiter_hint(header: list[str], raw: str, delim: str) -> str | None:
+    """A hint if the header line would split into many more fields on another delimiter."""
+    if len(header) > 2 or not raw:
+        return None
+    shown = "whitespace" if delim == "whitespace" else repr(delim)
+    for candidate, name in (("\t", "'\\t' (tab)"), (";", "';'"), (",", "','"), ("|", "'|'")):
+        if candidate != delim and raw.count(candidate) >= 2:
+            return (
+                f"the header splits into {len(header)} field(s) on {shown} but into "
+                f"{raw.count(candidate) + 1} on {name}: set delimiter to match the file"
             )
-        dt = np.diff(t)
-        if not np.all(dt > 0):
-            i = int(np.argmax(~(dt > 0)))
-            raise InputDataError(
-                f"line {line_numbers[i + 1]}: time {t[i + 1]!r} s is not after the previous "
-                f"sample's {t[i]!r} s (time stamps must increase strictly)",
-                where=where,
-            )
-        dt_median = float(np.median(dt))
-        regular = (dt >= dt_median / GAP_FACTOR) & (dt <= GAP_FACTOR * dt_median)
-        dt_nominal = float(np.mean(dt[regular]))
-        rate = 1.0 / dt_nominal
-        jitter = float(np.max(np.abs(dt[regular] - dt_nominal)) / dt_nominal)
-        gaps = np.flatnonzero(dt > GAP_FACTOR * dt_median)
-        short = np.flatnonzero(dt < dt_median / GAP_FACTOR)
-        non_uniform = bool(jitter > JITTER_TOLERANCE or short.size)
-        timing: dict[str, Any] = {
-            "source": "column",
-            "rate_estimated": rate,
-            "dt_nominal": dt_nominal,
-            "dt_min": float(dt.min()),
-            "dt_max": float(dt.max()),
-            "max_jitter": jitter,
-            "non_uniform": non_uniform,
-            "n_short_intervals": int(short.size),
-            "n_gaps": int(gaps.size),
-            "gaps": [
-                {
-                    "line": line_numbers[i + 1],
-                    "time": float(t[i + 1]),
-                    "dt": float(dt[i]),
-                    "missing_samples": max(int(round(dt[i] / dt_nominal)) - 1, 1),
-                }
-                for i in gaps[:MAX_LISTED_GAPS]
-            ],
-        }
-        if gaps.size:
-            worst = int(gaps[np.argmax(dt[gaps])])
-            warnings.warn(
-                f"{where}: {gaps.size} gap(s) in the time stamps (longest {dt[worst]:.6g} s "
-                f"before line {line_numbers[worst + 1]}, nominal interval {dt_nominal:.6g} s); "
-                "samples are not interpolated",
-                ReplayTimingWarning,
-                stacklevel=4,
-            )
-        if non_uniform:
-            warnings.warn(
-                f"{where}: non-uniform time stamps (intervals {dt.min():.6g}..{dt.max():.6g} s, "
-                f"largest deviation {100 * jitter:.1f}% of the nominal {dt_nominal:.6g} s, "
-                f"{short.size} short interval(s)); the estimated rate is {rate:.6g} Hz",
-                ReplayTimingWarning,
-                stacklevel=4,
-            )
-        return rate, timing
+    return None
