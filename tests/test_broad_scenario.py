@@ -86,3 +86,15 @@ def test_data_option_needs_a_file_source(tmp_path, capsys):
     scenario.write_text('[[sources]]\nname = "synthetic-arm"\n[[estimators]]\nname = "strapdown"\n')
     assert main(["compare", str(scenario), "--data", str(tmp_path)]) == 2
     assert "no source of this scenario reads files" in capsys.readouterr().err
+
+
+def test_mat_trials_are_read_too(tmp_path):
+    import numpy as np
+    from pathlib import Path
+
+    excerpt = Path(__file__).parent / "data" / "replay" / "broad_02_excerpt.mat"
+    shutil.copy(excerpt, tmp_path / "02_undisturbed_slow_rotation_B.mat")
+    rec = next(iter(BroadDataset(path=str(tmp_path), static_duration=0.5).recordings([])))
+    assert rec.name and rec.sensors["imu"].gyr.shape[1] == 3
+    assert rec.meta["groups"][:2] == ["all_trials", "undisturbed"]
+    assert np.isfinite(rec.sensors["imu"].acc).all()

@@ -126,7 +126,7 @@ class BroadDataset(Source):
 
 def _load(path: Path) -> Recording:
     if path.suffix.lower() == ".mat":
-        from .formats.broad_mat import load_broad_mat
+        from .formats.broad_mat import read_broad_mat
 
-        return load_broad_mat(path)
+        return read_broad_mat(path)
     return load_broad_trial(path)
