@@ -60,7 +60,11 @@ def test_seeds_are_derived_reproducibly(registry):
 def test_outputs_written(tmp_path, registry):
     _, _, result = _run(DOC, registry)
     paths = result.write(tmp_path, registry=registry)
-    assert [p.name for p in paths] == ["results.csv", "results.json", "table.md"]
+    assert [p.name for p in paths[:3]] == ["results.csv", "results.json", "table.md"]
+    names = {p.name for p in paths[3:]}
+    assert {"summary_s.tex", "summary_s.csv", "summary_s_ci.tex", "summary_s_ci.csv"} <= names
+    tex = (tmp_path / "summary_s.tex").read_text()
+    assert "\\toprule" in tex and "imu.rms\\_inclination" in tex and "$\\pm$" in tex
     with open(paths[0], newline="") as f:
         rows = list(csv.DictReader(f))
     assert {"estimator", "trial", "target", "metric", "value", "unit"} <= set(rows[0])
@@ -71,3 +75,29 @@ def test_outputs_written(tmp_path, registry):
     assert data["versions"]["fusionlab"]
     assert {c["name"] for c in data["components"]} == {"still", "frozen", "exploding"}
     assert "| target | metric | unit | ok | bad |" in paths[2].read_text()
+
+
+def test_paired_tests_match_scipy_and_are_holm_adjusted(registry):
+    from scipy.stats import wilcoxon
+
+    from fusionlab.metrics import MetricValue
+    from fusionlab.runner import RunOutcome
+
+    sc = parse_scenario({**DOC, "estimators": [{"name": "frozen", "label": "base"},
+                                               {"name": "frozen", "label": "b"},
+                                               {"name": "frozen", "label": "c"}]}, registry=registry)
+    plan = plan_scenario(sc, registry)
+    vals = {"base": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0],
+            "b": [1.5, 2.9, 3.2, 5.1, 5.3, 7.4, 7.9],
+            "c": [0.9, 2.1, 2.8, 4.2, 4.7, 6.1, 7.05]}
+    outcomes = [RunOutcome("s", f"t{i}", i, None, est, (MetricValue("imu", "rms_inclination", v, "deg"),))
+                for est, vs in vals.items() for i, v in enumerate(vs)]
+    tests = {t["estimator"]: t for t in ScenarioResult(sc, plan, outcomes).paired_tests("s")
+             if t["metric"] == "rms_inclination"}
+    raw = {e: wilcoxon(vals[e], vals["base"]).pvalue for e in ("b", "c")}
+    assert tests["b"]["p_value"] == pytest.approx(raw["b"])
+    assert tests["c"]["p_value"] == pytest.approx(raw["c"])
+    lo, hi = sorted(raw.values())
+    holm = {e: (min(1.0, 2 * p) if p == lo else min(1.0, max(2 * lo, p))) for e, p in raw.items()}
+    assert tests["b"]["p_holm"] == pytest.approx(holm["b"])
+    assert tests["c"]["p_holm"] == pytest.approx(holm["c"])

@@ -23,7 +23,7 @@ from .metrics import METRICS
 from .registry import Registry, get_registry
 from .runner import Plan, RunOutcome
 from .scenario.model import Scenario
-from .stats import paired_wilcoxon, summarize
+from .stats import pairwise_wilcoxon, summarize
 
 #: Rows of the printed table, in order (the paper's Table IV, then positions).
 TABLE_ROWS: tuple[tuple[str, str], ...] = (
@@ -61,6 +61,8 @@ class ScenarioResult:
     scenario: Scenario
     plan: Plan
     outcomes: list[RunOutcome] = field(default_factory=list)
+    #: source label -> :class:`fusionlab.tuning.TuningResult`, when the scenario tunes
+    tuning: dict[str, Any] = field(default_factory=dict)
 
     # -- tidy data ----------------------------------------------------------------
 
@@ -124,6 +126,8 @@ class ScenarioResult:
                 out.extend(self._tables_for(src, paired_only=True))
             else:
                 out.extend(self._tables_for(src))
+            if src in self.tuning:
+                out.append(tuning_table(src, self.tuning[src]))
         return out
 
     def _group_table(self, src: str, runs: list[RunOutcome]) -> Table:
@@ -207,21 +211,28 @@ class ScenarioResult:
         return out
 
     def paired_tests(self, source: str) -> list[dict[str, Any]]:
-        """Wilcoxon signed-rank tests of every estimator against the baseline, per metric."""
+        """Wilcoxon signed-rank tests of every estimator against the baseline, per metric.
+
+        Pairs are matched by repetition (trial); p-values are Holm–Bonferroni adjusted
+        within each (target, metric) row, over the comparisons against the baseline.
+        """
         values = self._values()
         base = self.scenario.baseline
+        labels = [e.label for e in self.scenario.estimators]
         out = []
         for target, metric in self._row_keys(source):
-            ref = values.get((source, base, target, metric), {})
-            for est in (e.label for e in self.scenario.estimators if e.label != base):
-                other = values.get((source, est, target, metric), {})
-                reps = sorted(set(ref) & set(other))
-                if len(reps) < 2:
+            table = {est: {str(r): v for r, v in values.get((source, est, target, metric), {}).items()}
+                     for est in labels}
+            if len(table[base]) < 2:
+                continue
+            for res in pairwise_wilcoxon(table, baseline=base, correction="holm"):
+                if res.n < 2:
                     continue
-                res = paired_wilcoxon([ref[r] for r in reps], [other[r] for r in reps])
                 out.append({"source": source, "target": target, "metric": metric, "baseline": base,
-                            "estimator": est, "n": res.n, "statistic": _num(res.statistic),
-                            "p_value": _num(res.p_value)})
+                            "estimator": res.a, "n": res.n, "statistic": _num(res.statistic),
+                            "p_value": _num(res.p_value), "p_holm": _num(res.p_adjusted),
+                            "rank_biserial": _num(res.rank_biserial),
+                            "median_difference": _num(res.median_difference)})
         return out
 
     # -- files --------------------------------------------------------------------
@@ -240,7 +251,49 @@ class ScenarioResult:
         paths[1].write_text(json.dumps(self.to_json(registry=registry), indent=2, allow_nan=False,
                                        default=str), encoding="utf-8")
         paths[2].write_text(to_markdown(self.tables()), encoding="utf-8")
+        paths += self._write_exports(d)
         return paths
+
+    def _write_exports(self, d: Path) -> list[Path]:
+        """Per source: summary tables (mean ± SD; mean [bootstrap 95 % CI]) and the
+        paired tests, each as LaTeX (booktabs) and CSV."""
+        from .export import pairwise_table, results_table, write_table
+
+        units = self._units()
+        written = []
+        for src in (s.label for s in self.scenario.sources):
+            keys = self._row_keys(src)
+            if not keys:
+                continue
+            values: dict[str, dict[str, list[float]]] = {}
+            for est in (e.label for e in self.scenario.estimators):
+                per = {f"{t}.{m}": [o_m.value for o in self.outcomes if o.source == src and o.estimator == est
+                                    for o_m in o.metrics if o_m.target == t and o_m.metric == m]
+                       for t, m in keys}
+                values[est] = {k: v for k, v in per.items() if v}
+            col_units = {f"{t}.{m}": units.get(m, "") for t, m in keys}
+            decimals = {f"{t}.{m}": _DECIMALS.get(units.get(m, ""), 3) for t, m in keys}
+            stem = _file_stem(src)
+            for statistic, suffix in (("mean_sd", ""), ("mean_ci", "_ci")):
+                table = results_table(values, statistic=statistic, units=col_units, decimals=decimals,
+                                      title=f"{self.scenario.name}: {src}")
+                for ext in (".tex", ".csv"):
+                    written.append(write_table(table, d / f"summary_{stem}{suffix}{ext}"))
+            tests = self.paired_tests(src)
+            if tests:
+                from .stats import PairwiseResult
+
+                by_metric: dict[str, list[PairwiseResult]] = defaultdict(list)
+                for t in tests:
+                    by_metric[f"{t['target']}.{t['metric']}"].append(PairwiseResult(
+                        a=t["estimator"], b=t["baseline"], n=t["n"], statistic=_nan(t["statistic"]),
+                        p_value=_nan(t["p_value"]), p_adjusted=_nan(t["p_holm"]),
+                        rank_biserial=_nan(t["rank_biserial"]), median_difference=_nan(t["median_difference"]),
+                        correction="holm"))
+                table = pairwise_table(dict(by_metric), title=f"{self.scenario.name}: {src}, paired tests")
+                for ext in (".tex", ".csv"):
+                    written.append(write_table(table, d / f"paired_{stem}{ext}"))
+        return written
 
     def to_json(self, *, registry: Registry | None = None) -> dict[str, Any]:
         reg = registry or get_registry()
@@ -263,10 +316,53 @@ class ScenarioResult:
             "failures": [{"source": o.source, "trial": o.trial, "repetition": o.repetition,
                           "estimator": o.estimator, "error": o.error} for o in self.failures()],
             "paired_tests": [t for s in sc.sources for t in self.paired_tests(s.label)],
+            "tuning": {src: _tuning_json(t) for src, t in self.tuning.items()},
             "summary": [{"title": t.title, "columns": list(t.columns),
                          "rows": [{"target": r[0], "metric": r[1], "unit": r[2], "cells": list(r[3])}
                                   for r in t.rows], "notes": list(t.notes)} for t in self.tables()],
         }
+
+
+def tuning_table(source: str, result: Any) -> Table:
+    """Default, tuned in-sample and tuned held-out errors side by side, per estimator."""
+    objective = result.objective
+    unit = METRICS[objective.metric].unit if objective.metric in METRICS else ""
+    d = _DECIMALS.get(unit, 3)
+    rows = []
+    for e in result.estimators:
+        chosen = ", ".join(f"{k}={v}" for k, v in e.in_sample_params.items()) or "(defaults)"
+        rows.append((e.label, objective.metric, unit,
+                     (f"{e.default_error:.{d}f}", f"{e.in_sample_error:.{d}f}",
+                      f"{e.held_out_error:.{d}f}", chosen)))
+    scheme = result.validation.scheme
+    folds = len(result.folds)
+    notes = (
+        f"mean over {len(result.trials)} trials; in-sample: one common parameter set (TAGP) chosen and "
+        "scored on the same trials — optimistic",
+        f"held-out: {scheme}, {folds} folds; each fold's parameters chosen on its training trials only "
+        "and scored on its held-out trials",
+    )
+    return Table(f"{source}: parameter tuning ({objective.metric})",
+                 ("default", "tuned in-sample", "tuned held-out", "chosen (in-sample)"), tuple(rows), notes)
+
+
+def _tuning_json(result: Any) -> dict[str, Any]:
+    return {
+        "objective": {"metric": result.objective.metric, "targets": list(result.objective.targets)},
+        "validation": {"scheme": result.validation.scheme, "folds": len(result.folds)},
+        "trials": list(result.trials),
+        "estimators": [{
+            "label": e.label, "name": e.name, "default_params": _jsonable(dict(e.default_params)),
+            "default_error": _num(e.default_error), "in_sample_params": _jsonable(dict(e.in_sample_params)),
+            "in_sample_error": _num(e.in_sample_error), "held_out_error": _num(e.held_out_error),
+            "folds": [{"held_out": list(f.fold.held_out), "params": _jsonable(dict(f.params)),
+                       "train_error": _num(f.train_error), "held_out_error": _num(f.held_out_error)}
+                      for f in e.folds],
+            "candidates": [{"params": _jsonable(dict(c)), "error": _num(v)}
+                           for c, v in zip(e.candidates, e.candidate_errors, strict=True)],
+            "failures": [list(f) for f in e.failures],
+        } for e in result.estimators],
+    }
 
 
 def versions() -> dict[str, str]:
@@ -307,6 +403,14 @@ def _cell(values: Iterable[float], unit: str, n_total: int) -> str:
     if len(vals) < n_total:
         text += f" (n={len(vals)})"
     return text
+
+
+def _nan(x: Any) -> float:
+    return float("nan") if x is None else float(x)
+
+
+def _file_stem(label: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in label)
 
 
 def _num(x: Any) -> Any:

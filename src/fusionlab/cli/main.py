@@ -143,6 +143,8 @@ def _compare(args: argparse.Namespace, console: Console, err: Console) -> int:
         interrupted = True
         err.print(f"interrupted after {len(result.outcomes)} of {plan.total} runs; "
                   "reporting the finished ones")
+    if scenario.tuning is not None and not interrupted:
+        result.tuning = _tune(scenario, plan, err, quiet=args.quiet)
     print_tables(result.tables(), console)
     if args.out:
         paths = result.write(args.out)
@@ -155,6 +157,22 @@ def _compare(args: argparse.Namespace, console: Console, err: Console) -> int:
         err.print(f"[yellow]failed in every run: {', '.join(sorted(everywhere))}[/yellow]")
         return 1
     return 0
+
+
+def _tune(scenario, plan, err: Console, *, quiet: bool) -> dict:  # noqa: ANN001
+    """Run the scenario's [tuning] on each source's trials."""
+    from ..registry import get_registry
+    from ..tuning import SourceTrials, tune
+    from .render import progress_callback
+
+    reg = get_registry()
+    out = {}
+    for spec in scenario.sources:
+        trials = SourceTrials.from_spec(spec, plan.seeds, reg)
+        with progress_callback(err, f"tuning on {spec.label}", disable=quiet) as on_progress:
+            out[spec.label] = tune(scenario.tuning, trials, initial_orientation=scenario.initial_orientation,
+                                   body_model=scenario.body_model, registry=reg, on_progress=on_progress)
+    return out
 
 
 def _simulate(args: argparse.Namespace, console: Console) -> int:

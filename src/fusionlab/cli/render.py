@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from typing import TypeVar
 
 from rich import box
@@ -47,6 +48,20 @@ def progress(items: Iterable[T], total: int, console: Console, describe=None) ->
                 bar.update(task, description=describe(item))
             bar.advance(task)
             yield item
+
+
+@contextmanager
+def progress_callback(console: Console, description: str, *, disable: bool = False):  # noqa: ANN201
+    """A progress bar driven by ``on_progress(done, total)`` callbacks."""
+    columns = (TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn())
+    with Progress(*columns, console=console, disable=disable or not console.is_terminal) as bar:
+        task = bar.add_task(escape(description), total=None)
+
+        def on_progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        yield on_progress
 
 
 def table(t: Table) -> RichTable:

@@ -20,7 +20,7 @@ from ..registry import Kind, Registry, get_registry
 from . import params as P
 from .model import INITIAL_ORIENTATIONS, ComponentSpec, Scenario, SweepSpec
 
-_TOP_KEYS = ("scenario", "sources", "estimators", "body_model", "metrics", "sweeps")
+_TOP_KEYS = ("scenario", "sources", "estimators", "body_model", "metrics", "sweeps", "tuning")
 _SCENARIO_KEYS = ("name", "description", "repetitions", "seed", "initial_orientation", "baseline")
 _COMPONENT_KEYS = ("name", "label", "params")
 _SWEEP_KEYS = ("target", "param", "values")
@@ -135,11 +135,19 @@ def parse_scenario(data: Mapping[str, Any], *, file: str = "<scenario>",
         raise ctx.error("scenario.baseline", f"no estimator is labelled {baseline!r}",
                         f"did you mean {close[0]!r}?" if close else "labels: " + ", ".join(labels))
 
+    tuning = None
+    if "tuning" in data:
+        from ..tuning import parse_tuning
+
+        table = ctx.get(data, "tuning", "", dict, "a table [tuning]")
+        tuning = parse_tuning(table, estimators=tuple(estimators), has_body_model=body_model is not None,
+                              registry=reg, file=file)
+
     return Scenario(
         name=name, description=description, path=None if file.startswith("<") else file,
         repetitions=repetitions, seed=seed, initial_orientation=init, baseline=baseline,
         sources=tuple(sources), estimators=tuple(estimators), body_model=body_model,
-        metrics=metrics, sweeps=tuple(sweeps), raw=dict(data),
+        metrics=metrics, sweeps=tuple(sweeps), tuning=tuning, raw=dict(data),
     )
 
 

@@ -83,6 +83,8 @@ class Scenario:
         Metric names to report (empty: all).
     sweeps:
         The sweeps as written (already applied to the lists above).
+    tuning:
+        The ``[tuning]`` table as a :class:`fusionlab.tuning.TuningSpec`, or ``None``.
     raw:
         The TOML document as read, for the results' provenance.
     """
@@ -99,4 +101,5 @@ class Scenario:
     body_model: ComponentSpec | None
     metrics: tuple[str, ...] = ()
     sweeps: tuple[SweepSpec, ...] = ()
+    tuning: Any = None
     raw: Mapping[str, Any] = field(default_factory=dict)
