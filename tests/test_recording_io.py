@@ -238,3 +238,16 @@ def test_invalid_time_is_reported_with_file(tmp_path: Path) -> None:
     arrays["sensor/forearm/time"] = t
     msg = load_error(write_archive(tmp_path / "time.npz", arrays))
     assert "time.npz" in msg and "sensor/forearm/time" in msg and "increasing" in msg
+
+
+def test_recordings_pickle_to_equal_recordings():
+    import pickle
+
+    from fusionlab.sources.synthetic.source import SyntheticArmSource
+
+    rec = next(iter(SyntheticArmSource(duration=3.0).recordings([4])))
+    back = pickle.loads(pickle.dumps(rec))
+    assert back.name == rec.name and back.static_samples == rec.static_samples
+    assert np.array_equal(back.sensors["forearm"].acc, rec.sensors["forearm"].acc)
+    assert np.array_equal(back.truth.joint_positions["wrist"], rec.truth.joint_positions["wrist"])
+    assert dict(back.meta) == dict(rec.meta)

@@ -135,6 +135,11 @@ class GroundTruth:
             v.flags.writeable = False
             object.__setattr__(self, "valid", v)
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # mapping proxies do not pickle; rebuild through the constructor
+        return (type(self), (dict(self.sensor_orientations), dict(self.segment_orientations),
+                             dict(self.joint_positions), self.valid))
+
 
 @dataclass(frozen=True, eq=False)
 class Recording:
@@ -186,6 +191,11 @@ class Recording:
             )
         object.__setattr__(self, "sensors", MappingProxyType(dict(self.sensors)))
         object.__setattr__(self, "meta", MappingProxyType(dict(self.meta)))
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # mapping proxies do not pickle; rebuild through the constructor
+        return (type(self), (self.name, self.rate, dict(self.sensors), self.static_samples,
+                             self.truth, self.world_frame, dict(self.meta)))
 
     @property
     def n_samples(self) -> int:

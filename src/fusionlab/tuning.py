@@ -74,7 +74,7 @@ import numpy as np
 from . import runner
 from .errors import FusionlabError, InputDataError, ParameterError, ScenarioError
 from .metrics import JOINT_TARGETS, METRICS, SEGMENT_TARGETS, MetricValue
-from .recording import GroundTruth, ImuData, Recording, SensorPlacement
+from .recording import Recording
 from .registry import Registry, get_registry
 from .scenario import params as P
 from .scenario.model import INITIAL_ORIENTATIONS, ComponentSpec
@@ -316,61 +316,8 @@ class TrialSet(ABC):
             raise InputDataError(f"no trial named {name!r}") from None
 
 
-def _pack(rec: Recording) -> dict[str, Any]:
-    """Plain picklable content of a recording (``Recording`` holds mapping proxies)."""
-    sensors = {
-        n: (
-            imu.time,
-            imu.gyr,
-            imu.acc,
-            imu.mag,
-            None
-            if imu.placement is None
-            else (imu.placement.segment, tuple(imu.placement.position), imu.placement.description),
-        )
-        for n, imu in rec.sensors.items()
-    }
-    truth = None
-    if rec.truth is not None:
-        t = rec.truth
-        truth = (
-            dict(t.sensor_orientations),
-            dict(t.segment_orientations),
-            dict(t.joint_positions),
-            t.valid,
-        )
-    return {
-        "name": rec.name,
-        "rate": rec.rate,
-        "sensors": sensors,
-        "static_samples": rec.static_samples,
-        "truth": truth,
-        "world_frame": rec.world_frame,
-        "meta": dict(rec.meta),
-    }
-
-
-def _unpack(d: Mapping[str, Any]) -> Recording:
-    sensors = {}
-    for n, (time, gyr, acc, mag, pl) in d["sensors"].items():
-        placement = None if pl is None else SensorPlacement(pl[0], pl[1], pl[2])
-        sensors[n] = ImuData(time, gyr, acc, mag, placement)
-    truth = None
-    if d["truth"] is not None:
-        so, sg, jp, valid = d["truth"]
-        truth = GroundTruth(so, sg, jp, valid)
-    return Recording(
-        d["name"], d["rate"], sensors, d["static_samples"], truth, d["world_frame"], d["meta"]
-    )
-
-
 class RecordingTrials(TrialSet):
-    """Trials held in memory, named by ``Recording.name``.
-
-    Pickling (to a worker process) packs the arrays into plain containers and
-    rebuilds equal recordings on the other side; in-process the recordings are used
-    as given.
-    """
+    """Trials held in memory, named by ``Recording.name`` (pickled whole to workers)."""
 
     def __init__(self, recordings: Iterable[Recording]):
         recs = tuple(recordings)
@@ -389,13 +336,6 @@ class RecordingTrials(TrialSet):
 
     def load(self, name: str) -> Recording:
         return self._recordings[self._index(name)]
-
-    def __getstate__(self) -> dict[str, Any]:
-        return {"names": self._names, "packed": [_pack(r) for r in self._recordings]}
-
-    def __setstate__(self, state: Mapping[str, Any]) -> None:
-        self._names = tuple(state["names"])
-        self._recordings = tuple(_unpack(p) for p in state["packed"])
 
 
 class SourceTrials(TrialSet):
