@@ -165,8 +165,16 @@ class ScenarioResult:
                  if (n := sum(1 for o in runs if o.estimator == est and not o.ok))]
         notes.append("group (number of trials); each cell: mean over the group's trials of the "
                      "per-trial RMS error over the movement phases")
+        notes += self._alignment_notes()
         title = f"{self.scenario.name} — {src}: orientation RMS errors per trial group"
         return Table(title, labels, tuple(rows), tuple(notes))
+
+    def _alignment_notes(self) -> list[str]:
+        mode = self.scenario.reference_alignment
+        if mode == "none":
+            return []
+        return [f"reference aligned to each estimate first ({mode}, least squares per trial); the fitted "
+                "rotations and residuals are the alignment_* metrics in results.csv"]
 
     def _tables_for(self, src: str, *, paired_only: bool = False) -> list[Table]:
         values = self._values()
@@ -189,6 +197,7 @@ class ScenarioResult:
                 reasons = sorted({o.error or "" for o in failed})
                 notes.append(f"{est}: failed in {len(failed)} of "
                              f"{sum(o.estimator == est for o in runs)} runs: " + "; ".join(reasons[:3]))
+        notes += self._alignment_notes()
         n = len({o.repetition for o in runs})
         title = f"{self.scenario.name} — {src}: RMS errors and drift, mean ± SD over {n} trial{'s' * (n != 1)}"
         if not paired_only:

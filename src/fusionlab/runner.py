@@ -15,15 +15,16 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from . import calibration
+from . import quaternion as quat
 from .errors import FusionlabError, InputDataError
 from .metrics import MetricValue, evaluate_arm, evaluate_orientations
-from .recording import Recording
+from .recording import GroundTruth, Recording
 from .registry import Registry, get_registry
 from .scenario.model import ComponentSpec, Scenario
 
@@ -128,14 +129,57 @@ def estimate_sensors(estimator: object, recording: Recording, mode: str) -> dict
     return out
 
 
+def align_reference(truth: GroundTruth, sensor_q: Mapping[str, FloatArray], mode: str,
+                    first: int) -> tuple[GroundTruth, list[MetricValue]]:
+    """The truth with each sensor's reference aligned to its estimate, and what was found.
+
+    ``mode`` is a :data:`~fusionlab.scenario.model.REFERENCE_ALIGNMENTS` value: the
+    constant rotations of :func:`fusionlab.alignment.align_frames` are fitted by
+    least squares over the scored samples (from ``first`` on, within
+    ``truth.valid``) and applied to the whole reference. Reported per sensor:
+    ``alignment_world`` and ``alignment_sensor`` (rotation angles, deg) and
+    ``alignment_residual`` (RMS angle left after the fit, deg).
+    """
+    from .alignment import align_frames
+
+    world = {"heading": "heading", "heading+sensor": "heading", "world": "full",
+             "world+sensor": "full"}[mode]
+    with_sensor = mode.endswith("+sensor")
+    aligned = dict(truth.sensor_orientations)
+    found = []
+    for name, q in sensor_q.items():
+        if name not in aligned:
+            continue
+        ref = aligned[name]
+        mask = np.zeros(len(ref), dtype=bool)
+        mask[first:] = True
+        if truth.valid is not None:
+            mask &= np.asarray(truth.valid, dtype=bool)
+        fit = align_frames(q, ref, mask, world=world, sensor=with_sensor)
+        aligned[name] = fit.apply(ref)
+        found += [
+            MetricValue(name, "alignment_world", float(np.degrees(quat.angle_between(fit.q_w, quat.IDENTITY))), "deg"),
+            MetricValue(name, "alignment_sensor", float(np.degrees(quat.angle_between(fit.q_s, quat.IDENTITY))), "deg"),
+            MetricValue(name, "alignment_residual", float(np.degrees(fit.residual_rms)), "deg"),
+        ]
+    return replace(truth, sensor_orientations=aligned), found
+
+
 def evaluate_run(recording: Recording, sensor_q: Mapping[str, FloatArray],
-                 body_model: object | None) -> list[MetricValue]:
-    """Metrics of one estimator's sensor orientations on one recording."""
+                 body_model: object | None, *, alignment: str = "none") -> list[MetricValue]:
+    """Metrics of one estimator's sensor orientations on one recording.
+
+    ``alignment`` (orientation-only runs) first aligns the reference with each
+    estimate (:func:`align_reference`) and adds what it found to the metrics.
+    """
     if recording.truth is None:
         raise InputDataError(f"recording {recording.name!r} has no ground truth to compare against")
     first = recording.static_samples
     if body_model is None:
-        return evaluate_orientations(recording.truth, sensor_q, first=first, time=recording.time)
+        truth, found = recording.truth, []
+        if alignment != "none":
+            truth, found = align_reference(truth, sensor_q, alignment, first)
+        return evaluate_orientations(truth, sensor_q, first=first, time=recording.time) + found
     by_segment = {}
     for name, q in sensor_q.items():
         placement = recording.sensors[name].placement
@@ -186,7 +230,7 @@ def _run_one(reg: Registry, scenario: Scenario, source: str, recording: Recordin
         estimator = _instantiate(reg, est_spec)
         sensor_q = estimate_sensors(estimator, recording, scenario.initial_orientation)
         body = _instantiate(reg, scenario.body_model) if scenario.body_model else None
-        metrics = evaluate_run(recording, sensor_q, body)
+        metrics = evaluate_run(recording, sensor_q, body, alignment=scenario.reference_alignment)
     except Exception as exc:  # noqa: BLE001 - reported in the table, never fatal
         return RunOutcome(source, recording.name, rep, seed, est_spec.label, error=_reason(exc),
                           seconds=time.perf_counter() - start, groups=groups)

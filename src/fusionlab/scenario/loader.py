@@ -18,10 +18,11 @@ from typing import Any
 from ..errors import FusionlabError, ParameterError, ScenarioError
 from ..registry import Kind, Registry, get_registry
 from . import params as P
-from .model import INITIAL_ORIENTATIONS, ComponentSpec, Scenario, SweepSpec
+from .model import INITIAL_ORIENTATIONS, REFERENCE_ALIGNMENTS, ComponentSpec, Scenario, SweepSpec
 
 _TOP_KEYS = ("scenario", "sources", "estimators", "body_model", "metrics", "sweeps", "tuning")
-_SCENARIO_KEYS = ("name", "description", "repetitions", "seed", "initial_orientation", "baseline")
+_SCENARIO_KEYS = ("name", "description", "repetitions", "seed", "initial_orientation", "baseline",
+                  "reference_alignment")
 _COMPONENT_KEYS = ("name", "label", "params")
 _SWEEP_KEYS = ("target", "param", "values")
 _METRICS_KEYS = ("include",)
@@ -104,12 +105,22 @@ def parse_scenario(data: Mapping[str, Any], *, file: str = "<scenario>",
                         f"expected one of {', '.join(map(repr, INITIAL_ORIENTATIONS))}"
                         + (f"; did you mean {close[0]!r}?" if close else ""))
 
+    alignment = ctx.get(head, "reference_alignment", "scenario", str, "a string", "none")
+    if alignment not in REFERENCE_ALIGNMENTS:
+        close = P.closest(alignment, REFERENCE_ALIGNMENTS)
+        raise ctx.error("scenario.reference_alignment", f"unknown value {alignment!r}",
+                        f"expected one of {', '.join(map(repr, REFERENCE_ALIGNMENTS))}"
+                        + (f"; did you mean {close[0]!r}?" if close else ""))
+
     sources = _components(ctx, reg, data, "sources", "source", required=True)
     estimators = _components(ctx, reg, data, "estimators", "estimator", required=True)
     body_model = None
     if "body_model" in data:
         table = ctx.get(data, "body_model", "", dict, "a table [body_model]")
         body_model = _component(ctx, reg, table, "body_model", "body_model")
+        if alignment != "none":
+            raise ctx.error("scenario.reference_alignment",
+                            "reference alignment applies to orientation-only scenarios (no [body_model])")
 
     metrics: tuple[str, ...] = ()
     if "metrics" in data:
@@ -146,6 +157,7 @@ def parse_scenario(data: Mapping[str, Any], *, file: str = "<scenario>",
     return Scenario(
         name=name, description=description, path=None if file.startswith("<") else file,
         repetitions=repetitions, seed=seed, initial_orientation=init, baseline=baseline,
+        reference_alignment=alignment,
         sources=tuple(sources), estimators=tuple(estimators), body_model=body_model,
         metrics=metrics, sweeps=tuple(sweeps), tuning=tuning, raw=dict(data),
     )

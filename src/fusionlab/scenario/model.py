@@ -15,6 +15,9 @@ from typing import Any, Literal
 
 InitialOrientation = Literal["static", "accelerometer", "truth"]
 INITIAL_ORIENTATIONS: tuple[str, ...] = ("static", "accelerometer", "truth")
+#: How a reference from another frame is aligned before scoring (see
+#: :func:`fusionlab.runner.align_reference`).
+REFERENCE_ALIGNMENTS: tuple[str, ...] = ("none", "heading", "heading+sensor", "world", "world+sensor")
 
 
 @dataclass(frozen=True)
@@ -75,6 +78,12 @@ class Scenario:
         accelerometer sample, yaw 0) or ``"truth"`` (the true initial orientation).
     baseline:
         Estimator label the paired tests compare every other estimator against.
+    reference_alignment:
+        ``"none"`` (default), or how the reference orientations are first aligned
+        with each estimate by least squares over the trial (orientation-only
+        scenarios): ``"heading"`` / ``"world"`` estimate a constant rotation of the
+        reference's world frame (about the vertical only / any), ``"+sensor"`` also
+        a constant sensor-to-marker rotation.
     sources, estimators:
         Expanded component lists.
     body_model:
@@ -100,6 +109,7 @@ class Scenario:
     estimators: tuple[ComponentSpec, ...]
     body_model: ComponentSpec | None
     metrics: tuple[str, ...] = ()
+    reference_alignment: str = "none"
     sweeps: tuple[SweepSpec, ...] = ()
     tuning: Any = None
     raw: Mapping[str, Any] = field(default_factory=dict)
