@@ -212,7 +212,7 @@ def run_scenario(scenario: Scenario, *, registry: Registry | None = None,
             except StopIteration:
                 break
             except Exception as exc:  # noqa: BLE001 - a failing source fails its own runs only
-                reason = f"source {src_spec.label!r} failed: {_reason(exc)}"
+                reason = f"source {src_spec.label!r} failed: {describe_error(exc)}"
                 for rep in range(produced, n_expected):
                     for est_spec in scenario.estimators:
                         yield RunOutcome(src_spec.label, f"#{rep}", rep, None, est_spec.label, error=reason)
@@ -232,7 +232,7 @@ def _run_one(reg: Registry, scenario: Scenario, source: str, recording: Recordin
         body = _instantiate(reg, scenario.body_model) if scenario.body_model else None
         metrics = evaluate_run(recording, sensor_q, body, alignment=scenario.reference_alignment)
     except Exception as exc:  # noqa: BLE001 - reported in the table, never fatal
-        return RunOutcome(source, recording.name, rep, seed, est_spec.label, error=_reason(exc),
+        return RunOutcome(source, recording.name, rep, seed, est_spec.label, error=describe_error(exc),
                           seconds=time.perf_counter() - start, groups=groups)
     if scenario.metrics:
         metrics = [m for m in metrics if m.metric in scenario.metrics]
@@ -240,7 +240,8 @@ def _run_one(reg: Registry, scenario: Scenario, source: str, recording: Recordin
                       seconds=time.perf_counter() - start, groups=groups)
 
 
-def _reason(exc: BaseException) -> str:
+def describe_error(exc: BaseException) -> str:
+    """One-line reason for a failed run: the structured message, or type and text."""
     if isinstance(exc, FusionlabError):
         return str(exc)
     return f"{type(exc).__name__}: {exc}"

@@ -115,6 +115,18 @@ def summarize(values: ArrayLike) -> Summary:
     return Summary(n, float(np.mean(x)), sd, float(med), float(q1), float(q3), int(nan.sum()))
 
 
+def _paired_differences(a: ArrayLike, b: ArrayLike) -> np.ndarray:
+    """``a - b`` over the pairs where neither is NaN; the lengths must agree."""
+    x = _vector("a", a)
+    y = _vector("b", b)
+    if x.shape != y.shape:
+        raise InputDataError(
+            f"paired samples must have the same length, got {x.shape[0]} and {y.shape[0]}"
+        )
+    keep = ~(np.isnan(x) | np.isnan(y))
+    return x[keep] - y[keep]
+
+
 def paired_wilcoxon(a: ArrayLike, b: ArrayLike) -> WilcoxonResult:
     """Two-sided Wilcoxon signed-rank test of the paired differences ``a − b``.
 
@@ -136,14 +148,7 @@ def paired_wilcoxon(a: ArrayLike, b: ArrayLike) -> WilcoxonResult:
         (n,) paired values (for example one estimator's RMS error per trial and the
         baseline's on the same trials).
     """
-    x = _vector("a", a)
-    y = _vector("b", b)
-    if x.shape != y.shape:
-        raise InputDataError(
-            f"paired samples must have the same length, got {x.shape[0]} and {y.shape[0]}"
-        )
-    keep = ~(np.isnan(x) | np.isnan(y))
-    d = x[keep] - y[keep]
+    d = _paired_differences(a, b)
     n = int(d.shape[0])
     if n == 0:
         return WilcoxonResult(float("nan"), float("nan"), 0)
@@ -427,14 +432,7 @@ def rank_biserial(a: ArrayLike, b: ArrayLike) -> float:
     Pairs with a NaN are dropped. Returns NaN without a complete pair and 0.0 when
     every difference is zero.
     """
-    x = _vector("a", a)
-    y = _vector("b", b)
-    if x.shape != y.shape:
-        raise InputDataError(
-            f"paired samples must have the same length, got {x.shape[0]} and {y.shape[0]}"
-        )
-    keep = ~(np.isnan(x) | np.isnan(y))
-    d = x[keep] - y[keep]
+    d = _paired_differences(a, b)
     if d.shape[0] == 0:
         return float("nan")
     d = d[d != 0.0]

@@ -670,14 +670,8 @@ def _run_job(
             body = ctx.body_cls(**ctx.body_params) if ctx.body_cls is not None else None
             out.append((ctx.objective.value(runner.evaluate_run(rec, sensor_q, body)), None))
         except Exception as exc:  # noqa: BLE001 - a failing run is a NaN cell with its reason
-            out.append((float("nan"), _reason(exc)))
+            out.append((float("nan"), runner.describe_error(exc)))
     return out
-
-
-def _reason(exc: BaseException) -> str:
-    if isinstance(exc, FusionlabError):
-        return str(exc)
-    return f"{type(exc).__name__}: {exc}"
 
 
 def _worker_job(
