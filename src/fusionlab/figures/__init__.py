@@ -1,0 +1,141 @@
+"""Paper-style figures, rendered headless, with the numbers behind them kept as data.
+
+Every figure function takes plain fusionlab data (time stamps, quaternions,
+:class:`fusionlab.kinematics.Pose`, :class:`fusionlab.recording.GroundTruth`, the
+tidy rows of :meth:`fusionlab.results.ScenarioResult.rows`) and returns a
+:class:`FigureData`: the matplotlib :class:`~matplotlib.figure.Figure` and, as named
+read-only numpy arrays, exactly the numbers that were drawn. Tests assert on those
+arrays rather than on pixels; :meth:`FigureData.save` writes a PNG.
+
+Figures are built on :class:`matplotlib.figure.Figure` with an explicit Agg canvas:
+no pyplot, no global backend or style state, so they render on a machine without a
+screen and do not interfere with an interactive session.
+
+Figures (after Zhou & Hu, IEEE TIM 59(3), 2010):
+
+* :func:`orientation_over_time` — Fig. 3: ZYX Euler angles over time, truth against
+  each estimator.
+* :func:`joint_trajectories` — Figs. 5, 7, 8: elbow and wrist paths in the sagittal
+  (x–z) and horizontal (x–y) planes, and position over time per axis.
+* :func:`error_bars` — Figs. 6, 9–13: mean RMS error / drift with SD error bars.
+* :func:`error_histograms` — Fig. 4: histograms of position errors or ΔD/D.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from numpy.typing import NDArray
+
+from ..errors import ParameterError
+
+#: Resolution of saved PNGs, dots per inch.
+DEFAULT_DPI = 150
+#: Colour of the ground truth in every figure.
+TRUTH_COLOR = "black"
+#: Colours given to estimators / conditions in order (matplotlib's tab10).
+PALETTE: tuple[str, ...] = (
+    "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd",
+    "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf",
+)
+#: PNG file signature.
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+@dataclass(frozen=True, eq=False)
+class FigureData:
+    """A rendered figure and the numbers plotted in it.
+
+    Attributes
+    ----------
+    name:
+        Short identifier of the figure kind (``"orientation_over_time"``, …), also
+        the default file stem.
+    figure:
+        The matplotlib figure (Agg canvas attached).
+    data:
+        Array name -> read-only numpy array: exactly what was drawn, in the units on
+        the axes. Each figure function documents its keys.
+    """
+
+    name: str
+    figure: Figure
+    data: Mapping[str, NDArray[Any]]
+
+    def __post_init__(self) -> None:
+        frozen = {}
+        for key, value in self.data.items():
+            arr = np.array(value)
+            arr.flags.writeable = False
+            frozen[key] = arr
+        object.__setattr__(self, "data", MappingProxyType(frozen))
+
+    def __getitem__(self, key: str) -> NDArray[Any]:
+        return self.data[key]
+
+    def keys(self) -> list[str]:
+        """Names of the data arrays, in the order they were added."""
+        return list(self.data)
+
+    def save(self, path: str | Path, *, dpi: float = DEFAULT_DPI) -> Path:
+        """Write the figure as a PNG.
+
+        Parameters
+        ----------
+        path:
+            Output file; ``.png`` is appended when it has no suffix. Parent folders
+            are created. Another suffix is a :class:`~fusionlab.errors.ParameterError`.
+        dpi:
+            Resolution, dots per inch (> 0). Default 150.
+
+        Returns
+        -------
+        The path written. The bytes depend only on the figure (no time stamp is
+        embedded), so saving the same figure twice gives identical files.
+        """
+        p = Path(path)
+        if p.suffix == "":
+            p = p.with_suffix(".png")
+        if p.suffix.lower() != ".png":
+            raise ParameterError(f"figures are written as PNG; got a path ending {p.suffix!r}: {p}")
+        if isinstance(dpi, bool) or not isinstance(dpi, (int, float)) or not dpi > 0:
+            raise ParameterError(f"dpi must be a positive number, got {dpi!r}")
+        p.parent.mkdir(parents=True, exist_ok=True)
+        self.figure.savefig(p, format="png", dpi=dpi, metadata={"Software": None})
+        return p
+
+
+def new_figure(width: float, height: float) -> Figure:
+    """A figure of ``width`` × ``height`` inches with constrained layout and an Agg canvas."""
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def color_for(index: int) -> str:
+    """The palette colour of the ``index``-th estimator or condition (cycling)."""
+    return PALETTE[index % len(PALETTE)]
+
+
+# The figure modules import FigureData and the helpers above, so they come last.
+from .bars import error_bars
+from .histograms import error_histograms
+from .timeseries import orientation_over_time
+from .trajectories import joint_trajectories
+
+__all__ = [
+    "DEFAULT_DPI",
+    "PNG_SIGNATURE",
+    "FigureData",
+    "error_bars",
+    "error_histograms",
+    "joint_trajectories",
+    "orientation_over_time",
+]

@@ -1,0 +1,187 @@
+"""Figs. 6, 9–13 style: grouped bars of mean error with SD error bars, from tidy rows."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputDataError
+from ..metrics import METRICS
+from . import FigureData, color_for, new_figure
+
+_TARGET_NAMES = {"upper_arm": "upper arm", "forearm": "forearm", "elbow": "elbow",
+                 "wrist": "wrist"}
+_METRIC_NAMES = {
+    "rms_angle_x": "angle x", "rms_angle_y": "angle y", "rms_angle_z": "angle z",
+    "rms_inclination": "inclination", "rms_heading": "heading", "rms_total": "total",
+    "drift_angle": "angle drift", "rms_position": "3D", "rms_position_x": "x",
+    "rms_position_y": "y", "rms_position_z": "z", "drift_position": "drift",
+    "correlation": "CC",
+}
+_UNIT_NAMES = {"deg": "°", "deg/s": "°/s", "1": "1"}
+
+Rows = Iterable[Mapping[str, Any]]
+
+
+def _rows(rows: Any) -> list[Mapping[str, Any]]:
+    if hasattr(rows, "rows") and callable(rows.rows):  # a ScenarioResult
+        rows = rows.rows()
+    out = list(rows)
+    for i, r in enumerate(out):
+        if not isinstance(r, Mapping):
+            raise InputDataError(f"row {i} is a {type(r).__name__}, not a mapping")
+        missing = [k for k in ("target", "metric", "value") if k not in r]
+        if missing:
+            raise InputDataError(f"row {i} has no {', '.join(missing)} (keys: {', '.join(r)})")
+    return out
+
+
+def error_bars(
+    rows: Rows | Any,
+    metric_groups: Mapping[str, Sequence[str]],
+    *,
+    targets: Sequence[str] | None = None,
+    group_by: str = "estimator",
+    groups: Sequence[str] | None = None,
+    where: Mapping[str, Any] | None = None,
+    title: str | None = None,
+) -> FigureData:
+    """Grouped bars: mean of each metric over the rows, SD (ddof = 1) as error bars.
+
+    One panel per entry of ``metric_groups``; inside a panel one cluster of bars per
+    (target, metric) — e.g. elbow x, y, z, then wrist x, y, z — and inside a cluster
+    one bar per group (an estimator, or a condition such as a source label). The
+    mean and SD are taken over the matching rows with a finite value (the
+    repetitions / trials); with a single value the SD is NaN and no error bar is
+    drawn.
+
+    Parameters
+    ----------
+    rows:
+        Tidy rows (mappings with at least ``target``, ``metric``, ``value``, and the
+        ``group_by`` key; ``unit`` is used when present), or a
+        :class:`fusionlab.results.ScenarioResult` (its :meth:`rows`).
+    metric_groups:
+        panel title -> metric names drawn in it, e.g.
+        ``{"RMS position error": ["rms_position_x", "rms_position_y",
+        "rms_position_z"], "position drift": ["drift_position"]}``. The metrics of a
+        panel must share one unit.
+    targets:
+        Targets (segments / joints) in cluster order; default: every target found
+        for the panel's metrics, sorted upper arm, forearm, elbow, wrist, then others.
+    group_by:
+        Row key whose values form the bars of a cluster: ``"estimator"`` (default),
+        ``"source"`` for conditions, or any other key.
+    groups:
+        Values of ``group_by`` to draw, in order; default: in order of appearance.
+    where:
+        key -> value that a row must match to be used (e.g. ``{"source":
+        "elevation"}``).
+    title:
+        Replaces the generated title.
+
+    Returns
+    -------
+    :class:`~fusionlab.figures.FigureData` named ``"error_bars"`` with ``groups``
+    (G,) str and, per panel ``p`` (its title): ``p/targets`` (C,) str,
+    ``p/metrics`` (C,) str, ``p/mean`` (C, G), ``p/sd`` (C, G) and ``p/n`` (C, G)
+    int — bar heights, error-bar half-lengths and value counts, in the panel's unit
+    (``p/unit``, 0-d str).
+    """
+    all_rows = _rows(rows)
+    if not metric_groups:
+        raise InputDataError("metric_groups is empty: give panel title -> metric names")
+    if where:
+        all_rows = [r for r in all_rows if all(r.get(k) == v for k, v in where.items())]
+    if not all_rows:
+        raise InputDataError("no rows to plot" + (f" matching {dict(where)}" if where else ""))
+    missing_key = [i for i, r in enumerate(all_rows) if group_by not in r]
+    if missing_key:
+        raise InputDataError(f"row {missing_key[0]} has no key {group_by!r} to group by")
+    if groups is None:
+        groups = list(dict.fromkeys(str(r[group_by]) for r in all_rows))
+    groups = [str(g) for g in groups]
+
+    values: dict[tuple[str, str, str], list[float]] = {}
+    units: dict[str, set[str]] = {}
+    for r in all_rows:
+        key = (str(r[group_by]), str(r["target"]), str(r["metric"]))
+        values.setdefault(key, []).append(float(r["value"]))
+        if "unit" in r:
+            units.setdefault(str(r["metric"]), set()).add(str(r["unit"]))
+
+    order = {t: i for i, t in enumerate(("upper_arm", "forearm", "elbow", "wrist"))}
+    data: dict[str, Any] = {"groups": np.array(groups, dtype=str)}
+    panels = []
+    for panel, metric_names in metric_groups.items():
+        metric_names = list(metric_names)
+        if not metric_names:
+            raise InputDataError(f"metric group {panel!r} names no metric")
+        present = {t for (g, t, m) in values if m in metric_names and g in groups}
+        if targets is None:
+            panel_targets = sorted(present, key=lambda t: (order.get(t, len(order)), t))
+        else:
+            panel_targets = [t for t in targets if t in present]
+        if not panel_targets:
+            raise InputDataError(
+                f"metric group {panel!r}: no rows for metrics {', '.join(metric_names)}"
+                + (f" of targets {', '.join(targets)}" if targets is not None else "")
+            )
+        panel_units = set().union(*(units.get(m, set()) for m in metric_names))
+        if not panel_units:
+            panel_units = {METRICS[m].unit for m in metric_names if m in METRICS}
+        if len(panel_units) > 1:
+            raise InputDataError(
+                f"metric group {panel!r} mixes units {sorted(panel_units)}; put metrics "
+                "of different units in separate groups"
+            )
+        unit = next(iter(panel_units)) if panel_units else ""
+        cats = [(t, m) for t in panel_targets for m in metric_names
+                if any((g, t, m) in values for g in groups)]
+        mean = np.full((len(cats), len(groups)), np.nan)
+        sd = np.full((len(cats), len(groups)), np.nan)
+        count = np.zeros((len(cats), len(groups)), dtype=int)
+        for c, (t, m) in enumerate(cats):
+            for g_i, g in enumerate(groups):
+                v = np.asarray(values.get((g, t, m), []), dtype=float)
+                v = v[np.isfinite(v)]
+                count[c, g_i] = v.size
+                if v.size:
+                    mean[c, g_i] = v.mean()
+                if v.size > 1:
+                    sd[c, g_i] = v.std(ddof=1)
+        data[f"{panel}/targets"] = np.array([t for t, _ in cats], dtype=str)
+        data[f"{panel}/metrics"] = np.array([m for _, m in cats], dtype=str)
+        data[f"{panel}/mean"] = mean
+        data[f"{panel}/sd"] = sd
+        data[f"{panel}/n"] = count
+        data[f"{panel}/unit"] = np.array(unit, dtype=str)
+        panels.append((panel, cats, mean, sd, unit))
+
+    width_per_cat = 0.28 * len(groups) + 0.35
+    widths = [max(3.0, width_per_cat * len(c) + 1.2) for _, c, *_ in panels]
+    fig = new_figure(min(max(sum(widths), 8.0), 18.0), 4.8)
+    axes = np.atleast_1d(fig.subplots(1, len(panels), width_ratios=widths, squeeze=False)[0])
+    bar_w = 0.8 / len(groups)
+    for ax, (panel, cats, mean, sd, unit) in zip(axes, panels):
+        x = np.arange(len(cats), dtype=float)
+        for g_i, g in enumerate(groups):
+            offs = x - 0.4 + bar_w * (g_i + 0.5)
+            err = np.where(np.isfinite(sd[:, g_i]), sd[:, g_i], 0.0)
+            ax.bar(offs, mean[:, g_i], bar_w, yerr=err, capsize=3, color=color_for(g_i),
+                   label=g, error_kw={"elinewidth": 1.0, "ecolor": "0.2"})
+        ax.set_xticks(x, [f"{_TARGET_NAMES.get(t, t)}\n{_METRIC_NAMES.get(m, m)}"
+                          for t, m in cats], fontsize="small")
+        ax.axhline(0.0, color="0.3", lw=0.8)
+        ax.set_ylabel(f"{panel} ({_UNIT_NAMES.get(unit, unit)})" if unit else panel)
+        ax.set_title(panel, fontsize="medium")
+        ax.grid(True, axis="y", alpha=0.3)
+    axes[0].legend(title=group_by, fontsize="small", framealpha=0.8)
+    if title is None:
+        scope = (" — " + ", ".join(f"{k} {v}" for k, v in where.items())) if where else ""
+        title = (f"Mean ± SD over repetitions, per {group_by}{scope}\n"
+                 "SD with ddof = 1; world ENU, Euler angles ZYX from the starting pose")
+    fig.suptitle(title)
+    return FigureData("error_bars", fig, data)

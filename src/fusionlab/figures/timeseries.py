@@ -1,0 +1,106 @@
+"""Fig. 3 style: orientation over time, truth against each estimator."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .. import metrics
+from .. import quaternion as quat
+from ..errors import InputDataError
+from . import TRUTH_COLOR, FigureData, color_for, new_figure
+
+_AXES = ("x (roll)", "y (pitch)", "z (yaw)")
+
+
+def _time(time: ArrayLike) -> np.ndarray:
+    t = np.asarray(time, dtype=float)
+    if t.ndim != 1:
+        raise InputDataError(f"time must have shape (N,), got {t.shape}")
+    return t
+
+
+def _quats(name: str, q: ArrayLike, n: int) -> np.ndarray:
+    arr = np.asarray(q, dtype=float)
+    if arr.shape != (n, 4):
+        raise InputDataError(f"{name} must have shape ({n}, 4) to match time, got {arr.shape}")
+    return arr
+
+
+def orientation_over_time(
+    time: ArrayLike,
+    q_true: ArrayLike,
+    estimates: Mapping[str, ArrayLike],
+    reference: ArrayLike | None = None,
+    *,
+    motion: str | None = None,
+    segment: str | None = None,
+    title: str | None = None,
+) -> FigureData:
+    """ZYX Euler angles over time, truth against each estimator (the paper's Fig. 3).
+
+    The angles are those of the rotation from ``reference`` to each orientation, in
+    world axes (``q ⊗ conj(reference)``, :func:`fusionlab.metrics.euler_angles`,
+    unwrapped along time) — the same angles the Euler-angle metrics compare. One
+    panel per axis (about x, y, z), degrees against seconds.
+
+    Parameters
+    ----------
+    time:
+        (N,) seconds.
+    q_true:
+        (N, 4) true orientations (w, x, y, z), frame→world (ENU).
+    estimates:
+        label -> (N, 4) estimated orientations of the same frame; labels name the
+        estimators in the legend, in the order given.
+    reference:
+        (4,) reference orientation, e.g. the segment's starting-pose orientation
+        (:meth:`fusionlab.kinematics.upper_limb.UpperLimb.starting_orientations`);
+        ``None`` = identity (absolute angles of the frame in ENU).
+    motion, segment:
+        Named in the title (e.g. ``"elevation"``, ``"upper arm"``).
+    title:
+        Replaces the generated title.
+
+    Returns
+    -------
+    :class:`~fusionlab.figures.FigureData` named ``"orientation_over_time"`` with
+    ``time`` (N,) s, ``truth`` (N, 3) deg and ``estimate/<label>`` (N, 3) deg; the
+    columns are the angles about x, y, z.
+    """
+    t = _time(time)
+    n = t.shape[0]
+    q_ref = _quats("q_true", q_true, n)
+    if not estimates:
+        raise InputDataError("estimates is empty: give at least one label -> (N, 4) array")
+    ref0 = quat.IDENTITY if reference is None else np.asarray(reference, dtype=float)
+    data: dict[str, np.ndarray] = {
+        "time": t,
+        "truth": np.degrees(metrics.euler_angles(q_ref, ref0)),
+    }
+    for label, q in estimates.items():
+        data[f"estimate/{label}"] = np.degrees(
+            metrics.euler_angles(_quats(f"estimates[{label!r}]", q, n), ref0)
+        )
+
+    fig = new_figure(9.0, 7.0)
+    axes = fig.subplots(3, 1, sharex=True)
+    for i, ax in enumerate(axes):
+        ax.plot(t, data["truth"][:, i], color=TRUTH_COLOR, lw=2.0, label="truth")
+        for j, label in enumerate(estimates):
+            ax.plot(t, data[f"estimate/{label}"][:, i], color=color_for(j), lw=1.2, label=label)
+        ax.set_ylabel(f"angle about {_AXES[i]} (°)")
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].legend(loc="upper left", ncols=len(estimates) + 1, fontsize="small", framealpha=0.8)
+    if title is None:
+        what = f"{segment} orientation" if segment else "Orientation"
+        during = f" during {motion}" if motion else ""
+        start = "from the starting pose" if reference is not None else "absolute"
+        what = what[0].upper() + what[1:]
+        title = (f"{what}{during}: ZYX Euler angles {start}, world ENU axes\n"
+                 "truth vs " + ", ".join(estimates))
+    fig.suptitle(title)
+    return FigureData("orientation_over_time", fig, data)

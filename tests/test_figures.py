@@ -1,0 +1,269 @@
+"""Paper-style figures: they render headless to PNG, and they plot exactly their data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.container import BarContainer
+
+from fusionlab import figures, metrics
+from fusionlab.errors import InputDataError, ParameterError
+from fusionlab.estimators.strapdown import Strapdown
+from fusionlab.estimators.zhou_hu import ZhouHuKF
+from fusionlab.kinematics.upper_limb import UpperLimb
+from fusionlab.results import ScenarioResult
+from fusionlab.runner import estimate_sensors, plan_scenario, run_scenario
+from fusionlab.scenario import parse_scenario
+from fusionlab.sources.synthetic.source import SyntheticArmSource
+
+MOTION = {"motion": "elevation", "amplitude_deg": 70.0, "duration": 6.0, "rate": 25.0}
+
+
+@pytest.fixture(scope="module")
+def run():
+    """A 6 s simulated elevation through strapdown and the KF, then the arm model."""
+    rec = next(SyntheticArmSource(**MOTION).recordings([3]))
+    poses, sensors = {}, {}
+    for label, est in (("strapdown", Strapdown()), ("zhou-hu-kf", ZhouHuKF())):
+        q = estimate_sensors(est, rec, "static")
+        body = UpperLimb()
+        body.calibrate({s: v[: rec.static_samples] for s, v in q.items()})
+        poses[label] = body.solve(q, rate=rec.rate)
+        sensors[label] = q
+    return rec, poses
+
+
+def _assert_png(path, min_bytes=10_000):
+    data = path.read_bytes()
+    assert data[:8] == figures.PNG_SIGNATURE
+    assert len(data) > min_bytes
+    return data
+
+
+# -- Fig. 3: orientation over time ------------------------------------------------------
+
+
+def test_orientation_over_time_plots_the_metrics_euler_angles(run, tmp_path):
+    rec, poses = run
+    ref = UpperLimb().starting_orientations()["upper_arm"]
+    q_true = rec.truth.segment_orientations["upper_arm"]
+    est = {k: p.segment_orientations["upper_arm"] for k, p in poses.items()}
+    fd = figures.orientation_over_time(rec.time, q_true, est, ref, motion="elevation",
+                                       segment="upper arm")
+    assert fd.name == "orientation_over_time"
+    np.testing.assert_array_equal(fd["time"], rec.time)
+    np.testing.assert_allclose(fd["truth"], np.degrees(metrics.euler_angles(q_true, ref)))
+    for k, q in est.items():
+        np.testing.assert_allclose(fd[f"estimate/{k}"], np.degrees(metrics.euler_angles(q, ref)))
+    # the true elevation is a pitch about y from the starting pose, down to −70°
+    assert fd["truth"][:, 1].min() == pytest.approx(-70.0, abs=0.5)
+    assert np.abs(fd["truth"][:, [0, 2]]).max() < 1e-6
+    # the lines drawn are those arrays: truth first, then the estimators in order
+    axes = fd.figure.axes
+    assert len(axes) == 3
+    for i, ax in enumerate(axes):
+        lines = ax.get_lines()
+        assert [ln.get_label() for ln in lines] == ["truth", "strapdown", "zhou-hu-kf"]
+        np.testing.assert_array_equal(lines[0].get_ydata(), fd["truth"][:, i])
+        np.testing.assert_array_equal(lines[2].get_ydata(), fd["estimate/zhou-hu-kf"][:, i])
+        assert "(°)" in ax.get_ylabel()
+    assert axes[-1].get_xlabel() == "time (s)"
+    title = fd.figure.get_suptitle()
+    assert "elevation" in title and "ENU" in title and "starting pose" in title
+    # data arrays cannot be changed behind the figure's back
+    with pytest.raises(ValueError):
+        fd["truth"][0, 0] = 1.0
+    path = fd.save(tmp_path / "fig3")
+    assert path.name == "fig3.png"
+    first = _assert_png(path)
+    # deterministic bytes: no time stamp in the file
+    assert fd.save(tmp_path / "again.png").read_bytes() == first
+
+
+def test_orientation_over_time_rejects_mismatched_shapes(run):
+    rec, _ = run
+    q = rec.truth.segment_orientations["upper_arm"]
+    with pytest.raises(InputDataError, match="estimates\\['short'\\]"):
+        figures.orientation_over_time(rec.time, q, {"short": q[:-1]})
+    with pytest.raises(InputDataError, match="empty"):
+        figures.orientation_over_time(rec.time, q, {})
+
+
+def test_save_refuses_other_formats(run, tmp_path):
+    rec, _ = run
+    q = rec.truth.segment_orientations["forearm"]
+    fd = figures.orientation_over_time(rec.time, q, {"truth copy": q})
+    assert "absolute" in fd.figure.get_suptitle()  # no reference: angles of the frame in ENU
+    with pytest.raises(ParameterError, match="PNG"):
+        fd.save(tmp_path / "fig.pdf")
+
+
+# -- Figs. 5/7/8: joint trajectories ----------------------------------------------------
+
+
+def test_joint_trajectories_plot_the_inputs(run, tmp_path):
+    rec, poses = run
+    fd = figures.joint_trajectories(rec.time, rec.truth, poses, motion="elevation")
+    # the truth's "shoulder" is not drawn: the default joints are elbow and wrist
+    assert sorted(k for k in fd.data if k.startswith("truth/")) == ["truth/elbow", "truth/wrist"]
+    for j in ("elbow", "wrist"):
+        np.testing.assert_array_equal(fd[f"truth/{j}"], rec.truth.joint_positions[j])
+        for k, p in poses.items():
+            np.testing.assert_array_equal(fd[f"estimate/{k}/{j}"], p.joint_positions[j])
+    # 2 joints × (2 plane views + 3 time panels)
+    axes = fd.figure.axes
+    assert len(axes) == 10
+    sagittal = axes[0]
+    assert sagittal.get_xlabel().startswith("x") and sagittal.get_ylabel().startswith("z")
+    truth_line = sagittal.get_lines()[0]
+    np.testing.assert_array_equal(truth_line.get_xdata(), rec.truth.joint_positions["elbow"][:, 0])
+    np.testing.assert_array_equal(truth_line.get_ydata(), rec.truth.joint_positions["elbow"][:, 2])
+    horizontal = axes[1]
+    kf_line = horizontal.get_lines()[2]
+    np.testing.assert_array_equal(kf_line.get_ydata(),
+                                  poses["zhou-hu-kf"].joint_positions["elbow"][:, 1])
+    z_over_time = axes[4]
+    assert z_over_time.get_xlabel() == "time (s)"
+    np.testing.assert_array_equal(z_over_time.get_lines()[0].get_xdata(), rec.time)
+    legend = [t.get_text() for t in sagittal.get_legend().get_texts()]
+    assert legend[:3] == ["truth", "strapdown", "zhou-hu-kf"]
+    # the elevation swings the elbow forward: its true path reaches x = L sin 70°
+    assert fd["truth/elbow"][:, 0].max() == pytest.approx(0.30 * np.sin(np.radians(70)), abs=2e-3)
+    _assert_png(fd.save(tmp_path / "fig5.png"))
+
+
+def test_joint_trajectories_accept_plain_mappings_and_name_missing_joints(run):
+    rec, poses = run
+    truth = {"wrist": np.asarray(rec.truth.joint_positions["wrist"])}
+    est = {"kf": {"wrist": poses["zhou-hu-kf"].joint_positions["wrist"]}}
+    fd = figures.joint_trajectories(rec.time, truth, est)
+    assert len(fd.figure.axes) == 5
+    with pytest.raises(InputDataError, match="no joint 'elbow'"):
+        figures.joint_trajectories(rec.time, truth, est, joints=["elbow"])
+
+
+# -- Figs. 6/9-13: error bars -----------------------------------------------------------
+
+
+def _rows():
+    rng = np.random.default_rng(42)
+    rows = []
+    for est, scale in (("zhou-hu-kf", 0.02), ("strapdown", 0.08)):
+        for rep in range(4):
+            for target in ("elbow", "wrist"):
+                for metric, unit in (("rms_position_x", "m"), ("rms_position_z", "m"),
+                                     ("drift_position", "m/s")):
+                    rows.append({"source": "elevation", "estimator": est,
+                                 "trial": f"elevation/rep{rep:02d}", "repetition": rep,
+                                 "target": target, "metric": metric,
+                                 "value": float(scale * rng.uniform(0.5, 1.5)), "unit": unit})
+    # another condition that must be filtered out by `where`
+    rows.append({"source": "other", "estimator": "strapdown", "trial": "x", "repetition": 0,
+                 "target": "elbow", "metric": "rms_position_x", "value": 99.0, "unit": "m"})
+    return rows
+
+
+def test_error_bars_are_means_and_sds_of_the_rows(tmp_path):
+    rows = _rows()
+    groups = {"RMS position error": ["rms_position_x", "rms_position_z"],
+              "position drift": ["drift_position"]}
+    fd = figures.error_bars(rows, groups, where={"source": "elevation"})
+    assert list(fd["groups"]) == ["zhou-hu-kf", "strapdown"]
+    p = "RMS position error"
+    assert list(fd[f"{p}/targets"]) == ["elbow", "elbow", "wrist", "wrist"]
+    assert list(fd[f"{p}/metrics"]) == ["rms_position_x", "rms_position_z"] * 2
+    assert str(fd[f"{p}/unit"]) == "m" and str(fd["position drift/unit"]) == "m/s"
+    for c, (t, m) in enumerate(zip(fd[f"{p}/targets"], fd[f"{p}/metrics"])):
+        for g, est in enumerate(fd["groups"]):
+            v = [r["value"] for r in rows if r["source"] == "elevation"
+                 and r["estimator"] == est and r["target"] == t and r["metric"] == m]
+            assert len(v) == 4 == fd[f"{p}/n"][c, g]
+            assert fd[f"{p}/mean"][c, g] == pytest.approx(np.mean(v), rel=1e-12)
+            assert fd[f"{p}/sd"][c, g] == pytest.approx(np.std(v, ddof=1), rel=1e-12)
+    # the bars drawn have those heights, and the error bars those half-lengths
+    ax = fd.figure.axes[0]
+    heights = np.array([b.get_height() for b in ax.patches]).reshape(2, 4)
+    np.testing.assert_allclose(heights, fd[f"{p}/mean"].T)
+    bars = [c for c in ax.containers if isinstance(c, BarContainer)]
+    assert len(bars) == 2
+    caps = bars[0].errorbar.lines[2][0].get_segments()
+    np.testing.assert_allclose([s[1, 1] - s[0, 1] for s in caps], 2 * fd[f"{p}/sd"][:, 0])
+    assert ax.get_ylabel() == "RMS position error (m)"
+    assert fd.figure.axes[1].get_ylabel() == "position drift (m/s)"
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["zhou-hu-kf", "strapdown"]
+    _assert_png(fd.save(tmp_path / "fig6.png"))
+
+
+def test_error_bars_refuse_mixed_units_and_empty_selections():
+    rows = _rows()
+    with pytest.raises(InputDataError, match="mixes units"):
+        figures.error_bars(rows, {"mixed": ["rms_position_x", "drift_position"]})
+    with pytest.raises(InputDataError, match="no rows"):
+        figures.error_bars(rows, {"p": ["rms_position_x"]}, where={"source": "nowhere"})
+    with pytest.raises(InputDataError, match="no rows for metrics rms_angle_x"):
+        figures.error_bars(rows, {"angles": ["rms_angle_x"]})
+
+
+def test_error_bars_from_a_scenario_result(tmp_path):
+    doc = {
+        "scenario": {"name": "fig", "repetitions": 3, "seed": 5},
+        "sources": [{"name": "synthetic-arm", "label": "elevation",
+                     "params": {**MOTION, "duration": 4.0}}],
+        "estimators": [{"name": "strapdown", "label": "strapdown"},
+                       {"name": "zhou-hu-kf", "label": "kf"}],
+        "body_model": {"name": "upper-limb"},
+    }
+    sc = parse_scenario(doc)
+    plan = plan_scenario(sc)
+    result = ScenarioResult(sc, plan, list(run_scenario(sc, plan=plan)))
+    fd = figures.error_bars(result, {"inclination": ["rms_inclination"]},
+                            targets=["upper_arm", "forearm"])
+    assert list(fd["groups"]) == ["strapdown", "kf"]
+    assert list(fd["inclination/targets"]) == ["upper_arm", "forearm"]
+    rows = result.rows()
+    v = [r["value"] for r in rows if r["estimator"] == "kf" and r["target"] == "forearm"
+         and r["metric"] == "rms_inclination"]
+    assert len(v) == 3
+    assert fd["inclination/mean"][1, 1] == pytest.approx(np.mean(v))
+    assert fd["inclination/sd"][1, 1] == pytest.approx(np.std(v, ddof=1))
+    assert str(fd["inclination/unit"]) == "deg"
+    _assert_png(fd.save(tmp_path / "incl.png"))
+
+
+# -- Fig. 4: histograms -----------------------------------------------------------------
+
+
+def test_error_histograms_count_every_sample(run, tmp_path):
+    rec, poses = run
+    pose = poses["zhou-hu-kf"]
+    errors = {j: metrics.position_error_norm(pose.joint_positions[j], rec.truth.joint_positions[j])
+              for j in ("elbow", "wrist")}
+    fd = figures.error_histograms(errors, bins=25, motion="elevation")
+    edges = fd["edges"]
+    assert edges.shape == (26,)
+    pooled = np.concatenate(list(errors.values()))
+    assert edges[0] == pooled.min() and edges[-1] == pooled.max()
+    for j, e in errors.items():
+        counts = fd[f"{j}/counts"]
+        assert counts.sum() == rec.n_samples
+        np.testing.assert_array_equal(counts, np.histogram(e, bins=edges)[0])
+        assert float(fd[f"{j}/mean"]) == pytest.approx(np.mean(e))
+        assert float(fd[f"{j}/sd"]) == pytest.approx(np.std(e, ddof=1))
+    ax = fd.figure.axes[0]
+    assert ax.get_xlabel() == "position error (m)" and ax.get_ylabel() == "samples per bin"
+    drawn = ax.patches[0]  # the filled stairs of the first label
+    assert drawn.get_label() == "elbow"
+    _assert_png(fd.save(tmp_path / "fig4.png"))
+
+
+def test_error_histograms_in_percent_drop_non_finite_values():
+    dd = np.array([1.0, 2.0, np.nan, 2.5, np.inf, 4.0])
+    fd = figures.error_histograms({"wrist ΔD/D": dd}, bins=[0.0, 2.0, 5.0], quantity="ΔD/D",
+                                  unit="%")
+    np.testing.assert_array_equal(fd["wrist ΔD/D/counts"], [1, 3])
+    assert int(fd["wrist ΔD/D/dropped"]) == 2
+    assert fd.figure.axes[0].get_xlabel() == "ΔD/D (%)"
+    with pytest.raises(ParameterError, match="bins"):
+        figures.error_histograms({"a": dd}, bins=0)
+    with pytest.raises(InputDataError, match=r"shape \(N,\)"):
+        figures.error_histograms({"a": np.zeros((3, 3))})
