@@ -423,10 +423,20 @@ class ConstantRate(Motion):
         return np.tile(_Q_UPPER0, (n, 1)), quat.multiply(q_rot, _Q_FORE0)
 
 
-#: Registered motions: name → class.
-MOTIONS: Mapping[str, type[Motion]] = MappingProxyType(
-    {cls.name: cls for cls in (Sinusoid, Elevation, FlexionExtension, Static, ConstantRate)}
-)
+_MOTION_CLASSES: dict[str, type[Motion]] = {
+    cls.name: cls for cls in (Sinusoid, Elevation, FlexionExtension, Static, ConstantRate)
+}
+#: Registered motions: name → class (read-only view; see :func:`register_motion`).
+MOTIONS: Mapping[str, type[Motion]] = MappingProxyType(_MOTION_CLASSES)
+
+
+def register_motion(cls: type[Motion]) -> type[Motion]:
+    """Add a motion class to :data:`MOTIONS` under ``cls.name`` (used by the modules
+    :mod:`.activities` and :mod:`.paths`, imported at the end of this module)."""
+    if not cls.name or cls.name in _MOTION_CLASSES and _MOTION_CLASSES[cls.name] is not cls:
+        raise ParameterError(f"cannot register motion {cls.name!r}: empty or taken")
+    _MOTION_CLASSES[cls.name] = cls
+    return cls
 
 
 def make_motion(name: str, **params: Any) -> Motion:
@@ -447,3 +457,8 @@ def make_motion(name: str, **params: Any) -> Motion:
                 f"{key} is not used by motion {name!r} (it takes {sorted(fields)})"
             )
     return cls(**given)
+
+
+# Motions defined in their own modules register themselves on import.
+from . import activities as _activities  # noqa: F401
+from . import paths as _paths  # noqa: F401

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterator, Sequence
 from typing import Any, ClassVar
@@ -49,10 +50,14 @@ class SyntheticArmSource(Source):
         segment follows ``A sin(2π τ/T + 0.5)``), ``"elevation"`` (shoulder flexion
         forward and back, elbow at 90°), ``"flexion_extension"`` (elbow about 90°,
         upper arm hanging), ``"static"``, ``"constant_rate"`` (the whole arm turning
-        about world y).
+        about world y); the daily activities ``"reach"``, ``"hand_to_mouth"``,
+        ``"drink"`` (:mod:`.activities`); the desk paths ``"circle"`` and
+        ``"rectangle"`` (:mod:`.paths`, wrist on the path by inverse kinematics
+        with this source's segment lengths).
     period:
         Motion period T, s; ``None`` = the motion's default (sinusoid 1, elevation
-        4, flexion_extension 2, constant_rate 4 s per revolution). Not used by
+        4, flexion_extension 2, constant_rate 4 s per revolution, reach and
+        hand_to_mouth 4, drink 8, circle and rectangle 6 s per lap). Not used by
         ``"static"``.
     amplitude_deg:
         Motion amplitude A, degrees; ``None`` = the motion's default (sinusoid 60,
@@ -182,12 +187,19 @@ class SyntheticArmSource(Source):
         self._build_motion()  # checks the motion-specific ranges (period, amplitude_deg)
 
     def _build_motion(self) -> Motion:
+        # motions that need the arm's geometry (the inverse-kinematics paths) declare
+        # the segment lengths as fields; they get the source's
+        fields = {f.name for f in dataclasses.fields(MOTIONS[self.motion])}
+        geometry = {
+            k: getattr(self, k) for k in ("upper_arm_length", "forearm_length") if k in fields
+        }
         return make_motion(
             self.motion,
             period=self.period,
             amplitude_deg=self.amplitude_deg,
             static_duration=self.static_duration,
             ramp_duration=self.ramp_duration,
+            **geometry,
         )
 
     def _mounts(self) -> dict[str, SensorMount]:
