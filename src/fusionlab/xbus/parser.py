@@ -1,0 +1,438 @@
+"""Incremental Xbus stream parser: bytes in any chunking, messages out, losses counted.
+
+:class:`StreamParser` is the one parser behind the live source, the ``.mtb`` reader
+and the emulator. Rules (xbus.md §8):
+
+* Synchronise on the preamble 0xFA alone (any BID, not only ``FA FF``).
+* Read BID, MID, LEN (and the 16-bit extended length after LEN = 0xFF); a length
+  above ``max_payload`` or rejected by the optional per-message ``length_check`` is
+  implausible.
+* Wait for the whole frame, then verify the checksum.
+* On a bad checksum or an implausible length drop **only the false preamble** and
+  resume the search at the next byte, so a good frame that starts inside the
+  rejected bytes is still found.
+* Keep at most one maximal frame in the buffer (``max_payload + 6`` bytes between
+  feeds), so garbage cannot grow memory.
+
+Every byte fed ends up in exactly one place: in a decoded message, counted as
+skipped, or (still) in the buffer::
+
+    stats.bytes_received == stats.bytes_in_messages + stats.bytes_skipped + parser.buffered
+
+Each problem is also recorded as a :class:`Problem` with its stream byte offset
+(the most recent ``max_problems`` are kept).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .codec import (
+    EXTENDED_LENGTH,
+    MAX_PAYLOAD_LENGTH,
+    MID,
+    PREAMBLE,
+    Message,
+    XbusError,
+)
+
+__all__ = [
+    "LocatedMessage",
+    "ParserStats",
+    "Problem",
+    "StreamParser",
+    "Truncation",
+    "standard_length_check",
+]
+
+LengthCheck = Callable[[int, int, int], bool]
+"""``length_check(bid, mid, payload_length) -> bool``: False marks the length implausible."""
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One thing the parser dropped.
+
+    Attributes
+    ----------
+    kind:
+        ``"garbage"`` (bytes before a preamble or that could not start a frame),
+        ``"checksum"`` (a complete candidate frame whose checksum failed),
+        ``"length"`` (a candidate with an implausible length) or ``"truncated"``
+        (a candidate frame cut off by the end of the stream, see :meth:`StreamParser.finish`).
+    offset:
+        Stream byte offset where it starts (0 = first byte ever fed).
+    size:
+        Bytes dropped (``garbage``), claimed frame size (``checksum``, ``length``,
+        ``truncated``).
+    detail:
+        One line of explanation.
+    """
+
+    kind: str
+    offset: int
+    size: int
+    detail: str
+
+
+@dataclass
+class ParserStats:
+    """Counters of a :class:`StreamParser` (all since construction or :meth:`StreamParser.reset`)."""
+
+    bytes_received: int = 0
+    bytes_in_messages: int = 0
+    bytes_skipped: int = 0
+    messages: int = 0
+    checksum_errors: int = 0
+    bad_lengths: int = 0
+    truncated: int = 0
+
+
+@dataclass(frozen=True)
+class Truncation:
+    """A frame cut off by the end of the stream.
+
+    Attributes
+    ----------
+    offset:
+        Stream byte offset of its preamble.
+    expected:
+        Frame size in bytes its header announces (``None`` when even the header
+        is incomplete; then ``header_expected`` says how many header bytes were needed).
+    available:
+        Bytes of it present.
+    header_expected:
+        4 or 6, the header size needed to know the length.
+    mid:
+        Its MID if the header got that far, else ``None``.
+    """
+
+    offset: int
+    expected: int | None
+    available: int
+    header_expected: int
+    mid: int | None
+
+    def describe(self) -> str:
+        """One line: where, what was expected, what was there."""
+        what = ""
+        if self.mid is not None:
+            try:
+                what = f" ({MID(self.mid).name})"
+            except ValueError:
+                what = f" (MID 0x{self.mid:02X})"
+        if self.expected is None:
+            return (
+                f"message{what} at byte {self.offset} is truncated inside its header: "
+                f"{self.available} of {self.header_expected} header bytes present"
+            )
+        return (
+            f"message{what} at byte {self.offset} is truncated: its header announces "
+            f"{self.expected} bytes, only {self.available} present"
+        )
+
+
+@dataclass(frozen=True)
+class LocatedMessage:
+    """A decoded message with the stream offset of its preamble and its frame size."""
+
+    offset: int
+    size: int
+    message: Message
+
+
+_FIXED_LENGTHS: dict[int, tuple[int, ...]] = {
+    MID.WakeUp: (0,),
+    MID.WakeUpAck: (0,),
+    MID.GoToConfig: (0,),
+    MID.GoToConfigAck: (0,),
+    MID.GoToMeasurement: (0,),
+    MID.GoToMeasurementAck: (0,),
+    MID.Reset: (0,),
+    MID.ResetAck: (0,),
+    MID.ReqDID: (0,),
+    MID.DeviceID: (4,),
+    MID.ReqConfiguration: (0,),
+    MID.ReqProductCode: (0,),
+    MID.ProductCode: tuple(range(21)),
+    MID.ReqFWRev: (0,),
+    MID.FirmwareRev: (3, 11),
+    MID.ReqPeriod: (0, 2),
+    MID.ReqPeriodAck: (0, 2),
+    MID.ReqOutputMode: (0, 2),
+    MID.ReqOutputModeAck: (0, 2),
+    MID.ReqOutputSettings: (0, 4),
+    MID.ReqOutputSettingsAck: (0, 4),
+    MID.ReqOutputSkipFactor: (0, 2),
+    MID.ReqOutputSkipFactorAck: (0, 2),
+    MID.ReqBaudrate: (0, 1),
+    MID.ReqBaudrateAck: (0, 1),
+    MID.ReqDataLength: (0,),
+    MID.DataLength: (2,),
+    MID.ReqErrorMode: (0, 2),
+    MID.ReqErrorModeAck: (0, 2),
+    MID.Error: (1, 2),
+    MID.ReqData: (0,),
+    MID.RestoreFactoryDef: (0,),
+    MID.RestoreFactoryDefAck: (0,),
+    MID.InitBus: (0,),
+}
+
+
+def standard_length_check(bid: int, mid: int, length: int) -> bool:
+    """Per-MID plausibility of a payload length (xbus.md §8 rule 3).
+
+    Fixed sizes for requests and acknowledgements (e.g. DeviceID 4, Error 1–2,
+    Req/Set period 0 or 2), 98 + 20·N for Configuration, a multiple of 4 for
+    InitBusResults; any length ≤ 8192 for other MIDs (MTData is checked against
+    the configuration by the decoder, not here).
+    """
+    fixed = _FIXED_LENGTHS.get(mid)
+    if fixed is not None:
+        return length in fixed
+    if mid == MID.Configuration:
+        return length >= 98 and (length - 98) % 20 == 0
+    if mid == MID.InitBusResults:
+        return length % 4 == 0
+    return length <= MAX_PAYLOAD_LENGTH
+
+
+class StreamParser:
+    """Incremental parser of an Xbus byte stream.
+
+    Parameters
+    ----------
+    max_payload:
+        Largest payload accepted, bytes (default 8192, the Xsens CMT limit).
+        Also bounds the buffer: at most ``max_payload + 6`` bytes are kept between feeds.
+    length_check:
+        Optional ``(bid, mid, length) -> bool`` rejecting implausible lengths early
+        (for example :func:`standard_length_check`); ``None`` checks ``max_payload`` only.
+    max_problems:
+        How many recent :class:`Problem` records to keep in :attr:`problems`.
+
+    Examples
+    --------
+    >>> from fusionlab.xbus import StreamParser, encode, go_to_config
+    >>> p = StreamParser()
+    >>> frame = encode(go_to_config())
+    >>> p.feed(b"\\x00" + frame[:2]), p.feed(frame[2:])
+    ([], [Message(bid=0xFF, mid=GoToConfig, data=-)])
+    >>> p.stats.bytes_skipped
+    1
+    """
+
+    def __init__(
+        self,
+        max_payload: int = MAX_PAYLOAD_LENGTH,
+        length_check: LengthCheck | None = None,
+        max_problems: int = 1000,
+    ):
+        self.max_payload = max_payload
+        self.length_check = length_check
+        self.max_problems = max_problems
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+
+    def reset(self) -> None:
+        """Forget buffered bytes, counters and problems; offsets restart at 0."""
+        if (
+            isinstance(self.max_payload, bool)
+            or not isinstance(self.max_payload, int)
+            or not (0 <= self.max_payload <= 0xFFFF)
+        ):
+            raise XbusError(
+                f"max_payload must be an integer in [0, 65535], got {self.max_payload!r}"
+            )
+        self._buf = bytearray()
+        self._base = 0  # stream offset of self._buf[0]
+        self._garbage_start: int | None = None
+        self._garbage_run = 0
+        self.stats = ParserStats()
+        self.problems: deque[Problem] = deque(maxlen=self.max_problems)
+        self.truncation: Truncation | None = None
+
+    @property
+    def buffered(self) -> int:
+        """Bytes held back waiting for the rest of a frame."""
+        return len(self._buf)
+
+    @property
+    def offset(self) -> int:
+        """Stream offset of the next byte to be fed (= bytes received)."""
+        return self.stats.bytes_received
+
+    @property
+    def max_buffer(self) -> int:
+        """Upper bound of :attr:`buffered` after any :meth:`feed`."""
+        return self.max_payload + 6
+
+    # ------------------------------------------------------------------ feeding
+
+    def feed(self, data: bytes) -> list[Message]:
+        """Add bytes from the stream; return the messages completed by them, in order."""
+        return [m.message for m in self.feed_located(data)]
+
+    def feed_located(self, data: bytes) -> list[LocatedMessage]:
+        """Like :meth:`feed`, with each message's stream offset and frame size."""
+        out: list[LocatedMessage] = []
+        # Process in bounded chunks so a huge input cannot make the buffer huge.
+        view = memoryview(bytes(data))
+        step = max(self.max_buffer + 1, 4096)
+        for start in range(0, len(view), step):
+            chunk = view[start : start + step]
+            self._buf += chunk
+            self.stats.bytes_received += len(chunk)
+            self._scan(out, eof=False)
+        return out
+
+    def finish(self) -> list[LocatedMessage]:
+        """Declare the end of the stream and drain the buffer.
+
+        An incomplete candidate frame can no longer complete: its preamble is
+        dropped and the rest rescanned (it might have been a false preamble in
+        front of good frames). The last incomplete candidate after which no
+        message was decoded is the stream's :attr:`truncation` (``None`` if the
+        stream ended cleanly); it is also recorded as a ``"truncated"`` problem.
+        Returns the messages decoded while draining. The parser can be fed again
+        afterwards (offsets continue).
+        """
+        out: list[LocatedMessage] = []
+        self.truncation = None
+        self._scan(out, eof=True)
+        self._flush_garbage()
+        if self.truncation is not None:
+            t = self.truncation
+            self.stats.truncated += 1
+            self.problems.append(
+                Problem("truncated", t.offset, t.expected or t.header_expected, t.describe())
+            )
+        return out
+
+    # ------------------------------------------------------------------ internals
+
+    def _skip(self, pos: int, n: int) -> None:
+        """Count ``n`` skipped bytes starting at buffer position ``pos`` (merged into runs)."""
+        if n <= 0:
+            return
+        self.stats.bytes_skipped += n
+        start = self._base + pos
+        if self._garbage_start is not None and self._garbage_start + self._garbage_run == start:
+            self._garbage_run += n
+        else:
+            self._flush_garbage()
+            self._garbage_start = start
+            self._garbage_run = n
+
+    def _flush_garbage(self) -> None:
+        if self._garbage_start is not None and self._garbage_run:
+            self.problems.append(
+                Problem(
+                    "garbage",
+                    self._garbage_start,
+                    self._garbage_run,
+                    f"{self._garbage_run} byte(s) skipped at byte {self._garbage_start}",
+                )
+            )
+        self._garbage_start = None
+        self._garbage_run = 0
+
+    def _scan(self, out: list[LocatedMessage], *, eof: bool) -> None:
+        buf = self._buf
+        pos = 0
+        n = len(buf)
+        prefix: np.ndarray | None = None  # running byte sums, built on the first long frame
+        while pos < n:
+            if buf[pos] != PREAMBLE:
+                nxt = buf.find(PREAMBLE, pos)
+                if nxt < 0:
+                    nxt = n
+                self._skip(pos, nxt - pos)
+                pos = nxt
+                continue
+            avail = n - pos
+            header = 4
+            if avail >= 4 and buf[pos + 3] == EXTENDED_LENGTH:
+                header = 6
+            if avail < header:
+                if eof:
+                    self._note_truncated(
+                        pos, None, avail, header, buf[pos + 2] if avail >= 3 else None
+                    )
+                    self._skip(pos, 1)
+                    pos += 1
+                    continue
+                break
+            bid, mid = buf[pos + 1], buf[pos + 2]
+            length = (buf[pos + 4] << 8) | buf[pos + 5] if header == 6 else buf[pos + 3]
+            size = header + length + 1
+            offset = self._base + pos
+            if length > self.max_payload or (
+                self.length_check is not None and not self.length_check(bid, mid, length)
+            ):
+                self.stats.bad_lengths += 1
+                self._flush_garbage()
+                self.problems.append(
+                    Problem(
+                        "length",
+                        offset,
+                        size,
+                        f"implausible length {length} for MID 0x{mid:02X} at byte {offset}",
+                    )
+                )
+                self._skip(pos, 1)
+                pos += 1
+                continue
+            if avail < size:
+                if eof:
+                    self._note_truncated(pos, size, avail, header, mid)
+                    self._skip(pos, 1)
+                    pos += 1
+                    continue
+                break
+            if size > 64:
+                if prefix is None:
+                    prefix = np.concatenate(
+                        ([0], np.cumsum(np.frombuffer(bytes(buf), dtype=np.uint8), dtype=np.int64))
+                    )
+                bad = int(prefix[pos + size] - prefix[pos + 1]) & 0xFF
+            else:
+                bad = sum(buf[pos + 1 : pos + size]) & 0xFF
+            if bad:
+                self.stats.checksum_errors += 1
+                self._flush_garbage()
+                self.problems.append(
+                    Problem(
+                        "checksum",
+                        offset,
+                        size,
+                        f"bad checksum in {size}-byte frame (MID 0x{mid:02X}) at byte {offset}",
+                    )
+                )
+                self._skip(pos, 1)
+                pos += 1
+                continue
+            self._flush_garbage()
+            out.append(
+                LocatedMessage(
+                    offset, size, Message(bid, mid, bytes(buf[pos + header : pos + size - 1]))
+                )
+            )
+            self.stats.messages += 1
+            self.stats.bytes_in_messages += size
+            if eof:
+                self.truncation = None
+            pos += size
+        del buf[:pos]
+        self._base += pos
+
+    def _note_truncated(
+        self, pos: int, expected: int | None, avail: int, header: int, mid: int | None
+    ) -> None:
+        if self.truncation is None:
+            self.truncation = Truncation(self._base + pos, expected, avail, header, mid)
