@@ -99,10 +99,13 @@ class ScenarioResult:
     def _row_keys(self, source: str) -> list[tuple[str, str]]:
         present = {(m.target, m.metric) for o in self.outcomes if o.source == source for m in o.metrics}
         if self.scenario.metrics:
-            wanted = set(self.scenario.metrics)
-            keys = [k for k in TABLE_ROWS if k in present and k[1] in wanted]
-            keys += sorted(k for k in present if k[1] in wanted and k not in keys)
-            return keys
+            # the chosen metrics, grouped by target in body order, metrics in the
+            # order the scenario lists them
+            wanted = list(self.scenario.metrics)
+            body = ("upper_arm", "forearm", "elbow", "wrist")
+            chosen = [k for k in present if k[1] in wanted]
+            return sorted(chosen, key=lambda k: (body.index(k[0]) if k[0] in body else len(body), k[0],
+                                                 wanted.index(k[1])))
         keys = [k for k in TABLE_ROWS if k in present]
         if not keys:  # orientation-only scenario
             targets = sorted({t for t, _ in present})
