@@ -21,6 +21,11 @@ def fusionlab_register_sources(register: Register) -> None:
         "BROAD benchmark trials (IMU + optical reference) with their groups; sample trials built in.",
     )
     register(
+        "mtx",
+        "fusionlab.sources.mtx:MtxSource",
+        "Xsens MTx or Xbus Master with MTx units, live over any pyserial port, optional .mtb recording.",
+    )
+    register(
         "replay",
         "fusionlab.sources.replay:ReplaySource",
         "Recorded files: fusionlab .npz recordings and CSV/TSV with a column mapping.",

@@ -1,0 +1,138 @@
+"""The ``mtx`` source against the emulator over a real pseudo-terminal; recording and replay."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("serial")
+
+from fusionlab import quaternion as quat
+from fusionlab.sources.mtx import MAGNETOMETER_UNIT, MtxSource, replay_mtb
+from fusionlab.xbus.emulator import Emulator
+from fusionlab.xbus.session import ConnectionLost
+
+F32 = {"rtol": 2e-7, "atol": 1e-12}
+
+
+@pytest.mark.parametrize("sensors", [1, 2])
+@pytest.mark.parametrize("rate", [25.0, 100.0])
+def test_stream_equals_emulator_and_replay(tmp_path, sensors, rate):
+    log = tmp_path / "session.mtb"
+    with Emulator(sensors=sensors, realtime=False, wakeup_timeout=0.05, seed=3) as emu:
+        src = MtxSource(emu.path, rate=rate, duration=1.0, record=str(log),
+                        device_orientation=(sensors == 1), timeout=0.3)
+        rec = next(src.recordings([1, 2, 3]))
+        sent = {s.counter: s for s in emu.sent_samples}
+        assert emu.exception is None
+    n = int(rate)
+    names = ["forearm"] if sensors == 1 else ["upper_arm", "forearm"]
+    assert rec.n_samples == n and list(rec.sensors) == names
+    assert rec.rate == pytest.approx(rate, rel=1e-12)
+    np.testing.assert_allclose(np.diff(rec.time), 1.0 / rate, rtol=1e-12)
+    assert rec.meta["timing"]["missing_samples"] == 0
+    # samples equal what the emulator encoded: float32 of its float64 values
+    replay = replay_mtb(str(log))
+    assert replay.n_samples >= n
+    for name in names:
+        for key in ("acc", "gyr"):
+            np.testing.assert_array_equal(getattr(rec.sensors[name], key),
+                                          getattr(replay.sensors[name], key)[:n])
+    np.testing.assert_array_equal(replay.time[:n], rec.time)
+    # find the emulator samples by counter (contiguous)
+    first_counter = None
+    for c, s in sent.items():
+        if np.array_equal(np.float32(s.values[0]["acc"]), np.float32(rec.sensors[names[0]].acc[0])) and (
+            np.array_equal(np.float32(s.values[-1]["gyr"]), np.float32(rec.sensors[names[-1]].gyr[0]))):
+            first_counter = c
+    assert first_counter is not None
+    for k in range(n):
+        s = sent[(first_counter + k) & 0xFFFF]
+        assert not s.dropped
+        for i, name in enumerate(names):
+            np.testing.assert_allclose(rec.sensors[name].acc[k], s.values[i]["acc"], **F32)
+            np.testing.assert_allclose(rec.sensors[name].gyr[k], s.values[i]["gyr"], **F32)
+            np.testing.assert_array_equal(rec.sensors[name].acc[k], s.packet.samples[i].acc)
+    assert rec.sensors[names[0]].mag is None  # MTx units are arbitrary: no µT without field_ut
+
+
+def test_stream_status_orientation_and_mag_units():
+    with Emulator(sensors=1, realtime=False, wakeup_timeout=0.05, sensor_model="ideal") as emu:
+        src = MtxSource(emu.path, rate=100.0, device_orientation=True, timeout=0.3)
+        stream = src.stream()
+        samples = [next(stream) for _ in range(30)]
+        stream.close()
+        sent = {s.counter: s for s in emu.sent_samples}
+    counters = [s.counter for s in samples]
+    assert counters == list(range(counters[0], counters[0] + 30))
+    np.testing.assert_allclose([s.time for s in samples], np.arange(30) / 100.0, atol=1e-12)
+    for s in samples:
+        r = s.sensors["forearm"]
+        assert s.status.magnetometer_unit == MAGNETOMETER_UNIT and s.status.rate == pytest.approx(100.0)
+        assert np.linalg.norm(r.mag) == pytest.approx(1.0, abs=1e-5)  # normalised to the earth field
+        # ENU orientation: rotating the measured specific force at rest-ish gives ~+z up; check frame exactly:
+        v = sent[s.counter & 0xFFFF].values[0]
+        q_enu = quat.multiply(quat.from_rotvec([0, 0, np.pi / 2]), v["quaternion"])
+        assert quat.angle_between(r.orientation, q_enu) < 1e-6
+        # device → ENU is right: the field seen by the sensor, rotated to ENU, points north and down
+        m_enu = quat.rotate(r.orientation, r.mag)
+        assert abs(m_enu[0]) < 1e-5 and m_enu[1] > 0.4 and m_enu[2] < -0.8
+
+
+def test_cable_pulled_keeps_samples_and_log(tmp_path):
+    log = tmp_path / "pulled.mtb"
+    got = []
+    with Emulator(sensors=2, realtime=True, rate=100.0, wakeup_timeout=0.05) as emu:
+        src = MtxSource(emu.path, rate=100.0, record=str(log), timeout=0.3)
+        with pytest.raises(ConnectionLost) as exc:
+            for sample in src.stream():
+                got.append(sample)
+                if len(got) == 20:
+                    emu.pull_cable()
+        assert emu.closed
+    text = str(exc.value)
+    assert "\n" not in text and "lost the connection" in text and "cable" in text
+    assert len(got) >= 20
+    replay = replay_mtb(str(log))
+    n = len(got)
+    assert replay.n_samples >= n
+    for k, s in enumerate(got):
+        np.testing.assert_array_equal(replay.sensors["forearm"].acc[k], s.sensors["forearm"].acc)
+        np.testing.assert_array_equal(replay.sensors["upper_arm"].gyr[k], s.sensors["upper_arm"].gyr)
+
+
+def test_checksum_burst_in_stream_is_counted(tmp_path):
+    with Emulator(sensors=1, realtime=True, rate=100.0, wakeup_timeout=0.05) as emu:
+        src = MtxSource(emu.path, rate=100.0, timeout=0.3)
+        stream = src.stream()
+        samples = [next(stream) for _ in range(5)]
+        emu.corrupt_checksums(4)
+        samples += [next(stream) for _ in range(15)]
+        stream.close()
+    last = samples[-1].status
+    assert last.checksum_errors == 4 and last.dropped_samples == 4
+    assert samples[-1].counter - samples[0].counter == 19 + 4
+
+
+def test_truncated_log_replays_complete_messages(tmp_path):
+    log = tmp_path / "t.mtb"
+    with Emulator(sensors=1, realtime=False, wakeup_timeout=0.05) as emu:
+        rec = next(MtxSource(emu.path, rate=25.0, duration=0.4, record=str(log)).recordings([]))
+    data = log.read_bytes()
+    cut = tmp_path / "cut.mtb"
+    cut.write_bytes(data[: len(data) - 7])
+    replay = replay_mtb(str(cut))
+    assert replay.meta["truncation"] is not None and "truncated" in replay.meta["truncation"]
+    m = min(replay.n_samples, rec.n_samples)
+    assert m >= rec.n_samples - 1
+    np.testing.assert_array_equal(replay.sensors["forearm"].acc[:m], rec.sensors["forearm"].acc[:m])
+
+
+def test_source_parameters():
+    src = MtxSource("/dev/null-port")
+    assert src.count([1, 2, 3]) == 1
+    assert src.get_params()["rate"] == 25.0 and src.get_params()["record"] is None
+    with pytest.raises(ValueError):
+        next(MtxSource("", rate=25.0).stream())
+    with pytest.raises(ValueError):
+        next(MtxSource("/x", rate=1000.0).stream())
