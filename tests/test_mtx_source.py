@@ -136,3 +136,23 @@ def test_source_parameters():
         next(MtxSource("", rate=25.0).stream())
     with pytest.raises(ValueError):
         next(MtxSource("/x", rate=1000.0).stream())
+
+
+def test_live_and_replay_commands_against_the_emulator(tmp_path, capsys):
+    """`fusionlab live --record` against the emulator, then `fusionlab replay` of the log."""
+    from fusionlab.cli.main import main
+
+    log = tmp_path / "live.mtb"
+    with Emulator(sensors=2, realtime=True, wakeup_timeout=0.05, seed=5) as emu:
+        code = main(["live", "--port", emu.path, "--rate", "25", "--duration", "3", "--plain",
+                     "--record", str(log), "--body-model", "upper-limb",
+                     "--estimator", "zhou-hu-kf", "--estimator", "strapdown"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "summary" in out and "dropped 0" in out and "checksum errors 0" in out
+    assert "zhou-hu-kf" in out and "strapdown" in out and "elbow" in out
+    recorded = replay_mtb(str(log))
+    assert recorded.n_samples >= 70
+    assert main(["replay", str(log), "--plain", "--body-model", "upper-limb"]) == 0
+    replayed = capsys.readouterr().out
+    assert f"{recorded.n_samples} samples" in replayed

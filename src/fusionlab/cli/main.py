@@ -39,11 +39,44 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("plugins", help="list every registered component")
 
+    e = sub.add_parser("emulate", help="run a software MTx (or Xbus Master) on a pseudo-terminal")
+    e.add_argument("device", choices=["mtx"], help="the device to emulate")
+    e.add_argument("--sensors", type=int, default=1,
+                   help="1: a stand-alone MTx; N >= 2: an Xbus Master with N MTx (default 1)")
+    e.add_argument("--motion", default="elevation", help="synthetic-arm motion the device feels")
+    e.add_argument("--seed", type=int, default=0, help="seed of the simulated sensor errors")
+    e.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+
     s = sub.add_parser("simulate", help="save the recordings a scenario's sources produce (.npz)")
     s.add_argument("scenario", type=Path)
     s.add_argument("--out", type=Path, required=True, help="directory for the .npz recordings")
     s.add_argument("--repetitions", type=int, help="override the scenario's repetitions")
+
+    lv = sub.add_parser("live", help="live readout of an Xsens MTx (or Xbus Master) on a serial port")
+    lv.add_argument("--port", required=True, help="serial port or pyserial URL (e.g. /dev/ttyUSB0)")
+    lv.add_argument("--baudrate", type=int, help="serial baud rate (default: the source's)")
+    lv.add_argument("--rate", type=float, help="sample rate to configure, Hz (default: the source's)")
+    lv.add_argument("--record", type=Path, help="keep every message received in this .mtb file")
+    _live_options(lv)
+
+    rp = sub.add_parser("replay", help="replay a recorded file (.mtb, .npz, …) through the live readout")
+    rp.add_argument("file", type=Path, help="an .mtb log or any file the replay source reads")
+    rp.add_argument("--pace", action="store_true", help="replay at the recording's pace (real time)")
+    rp.add_argument("--speed", type=float, default=1.0, help="with --pace: this many times real time")
+    _live_options(rp)
     return p
+
+
+def _live_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--estimator", action="append", metavar="NAME",
+                   help="estimator to run (repeat for several side by side; default zhou-hu-kf)")
+    p.add_argument("--body-model", metavar="NAME", help="body model, e.g. upper-limb (elbow and wrist)")
+    p.add_argument("--duration", type=float, help="stop after this many seconds of data")
+    p.add_argument("--static-seconds", type=float,
+                   help="still period at the start, s (default 2; a recording's own for replay)")
+    p.add_argument("--refresh", type=float, default=4.0, help="redraws per second at most (default 4)")
+    p.add_argument("--plain", action="store_true", help="plain log lines instead of the live tables")
+    p.add_argument("--every", type=float, default=1.0, help="with --plain: seconds between lines")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -118,9 +151,84 @@ def _dispatch(args: argparse.Namespace, console: Console, err: Console) -> int:
         return 0
     if args.command == "simulate":
         return _simulate(args, console)
+    if args.command == "emulate":
+        return _emulate(args, console)
     if args.command == "compare":
         return _compare(args, console, err)
+    if args.command in ("live", "replay"):
+        return _live(args, console, err)
     raise AssertionError(args.command)
+
+
+def _live_source(args: argparse.Namespace):  # noqa: ANN202
+    """(samples, title, static seconds of the source or None) for ``live`` / ``replay``."""
+    from ..errors import InputDataError, ParameterError
+    from ..registry import get_registry
+    from ..scenario.params import signature_params
+    from ..stream import stream_from_recording
+
+    if args.command == "live":
+        cls = get_registry().load("source", "mtx")
+        accepted = signature_params(cls)
+        kwargs = {"port": args.port}
+        for name in ("baudrate", "rate", "record"):
+            value = getattr(args, name)
+            if value is None:
+                continue
+            if name not in accepted:
+                raise ParameterError(f"the mtx source has no {name!r} parameter",
+                                     hint=f"it accepts: {', '.join(accepted)}")
+            kwargs[name] = str(value) if name == "record" else value
+        return cls(**kwargs).stream(), args.port, None
+    path = args.file
+    if not path.is_file():
+        raise InputDataError("no such file", where=str(path))
+    if path.suffix.lower() == ".mtb":
+        from ..sources.mtx import replay_mtb
+
+        rec = replay_mtb(path)
+        samples = stream_from_recording(rec)
+        static = None
+    else:
+        from ..sources.replay import ReplaySource
+
+        rec = ReplaySource(path=str(path)).load(path)
+        samples = stream_from_recording(rec)
+        static = rec.static_samples / rec.rate if rec.static_samples > 0 else None
+    if args.pace:
+        from ..live import paced
+
+        samples = paced(samples, speed=args.speed)
+    return samples, str(path), static
+
+
+def _live(args: argparse.Namespace, console: Console, err: Console) -> int:
+    from ..live import LivePipeline, limit_duration
+    from ..registry import get_registry
+    from .live import run_live
+
+    reg = get_registry()
+    names = args.estimator or ["zhou-hu-kf"]
+    estimators = {}
+    for name in names:
+        label, i = name, 2
+        while label in estimators:
+            label, i = f"{name} ({i})", i + 1
+        estimators[label] = reg.load("estimator", name)()
+    body = reg.load("body_model", args.body_model)() if args.body_model else None
+    samples, title, static = _live_source(args)
+    if args.static_seconds is not None:
+        static = args.static_seconds
+    pipeline = LivePipeline(estimators, body, static_seconds=2.0 if static is None else static)
+    frames = pipeline.run(limit_duration(samples, args.duration))
+    summary = run_live(frames, console, refresh_per_second=args.refresh,
+                       plain=True if args.plain else None, every_seconds=args.every, title=title)
+    if summary.interrupted:
+        return 130
+    if summary.failures:
+        err.print(f"[yellow]failed: {', '.join(sorted(summary.failures))}[/yellow]")
+        return 1
+    return 0
 
 
 def _compare(args: argparse.Namespace, console: Console, err: Console) -> int:
@@ -173,6 +281,34 @@ def _tune(scenario, plan, err: Console, *, quiet: bool) -> dict:  # noqa: ANN001
             out[spec.label] = tune(scenario.tuning, trials, initial_orientation=scenario.initial_orientation,
                                    body_model=scenario.body_model, registry=reg, on_progress=on_progress)
     return out
+
+
+def _emulate(args: argparse.Namespace, console: Console) -> int:
+    import time
+
+    from ..errors import ParameterError
+    from ..xbus.emulator import Emulator
+
+    if args.sensors < 1:
+        raise ParameterError(f"--sensors must be at least 1, got {args.sensors}")
+    emulator = Emulator(sensors=args.sensors, motion=args.motion, seed=args.seed)
+    path = emulator.open_pty()
+    kind = "an MTx" if args.sensors == 1 else f"an Xbus Master with {args.sensors} MTx"
+    console.print(f"emulating {kind} on {path}", highlight=False)
+    console.print(f"  in another terminal: fusionlab live --port {path}"
+                  + (" --body-model upper-limb" if args.sensors == 2 else ""), highlight=False)
+    console.print("  Ctrl-C stops the device", highlight=False)
+    start = time.monotonic()
+    with emulator:
+        try:
+            while args.duration is None or time.monotonic() - start < args.duration:
+                if emulator.exception is not None:
+                    raise emulator.exception
+                time.sleep(0.2)
+        except KeyboardInterrupt:
+            pass
+    console.print(f"emulator stopped after {len(emulator.sent_samples)} samples", highlight=False)
+    return 0
 
 
 def _simulate(args: argparse.Namespace, console: Console) -> int:

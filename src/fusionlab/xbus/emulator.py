@@ -279,6 +279,7 @@ class Emulator:
         self._parser = StreamParser()
         self._out = bytearray()
         self._index = 0
+        self._motion_start = 0
         self._counter = self.counter_start
         self._pending_baud = self.baudrate
         self._drop = 0
@@ -356,7 +357,7 @@ class Emulator:
     def _mtdata_payload(self) -> tuple[bytes, tuple[dict[str, np.ndarray], ...]]:
         samples, values = [], []
         for d in self.devices:
-            s, v = self._sample_values(d, self._index)
+            s, v = self._sample_values(d, self._index - self._motion_start)
             samples.append(s)
             values.append(v)
         configs = [d.output for d in self.devices]
@@ -582,6 +583,9 @@ class Emulator:
     def _enter_measurement(self) -> None:
         self.state = "measurement"
         self._get_motion()
+        # the motion restarts with its still period whenever measurement starts, as
+        # a subject holds the starting pose when a recording begins
+        self._motion_start = self._index
 
     def _advance(self, *, send: bool) -> None:
         """Produce one sample (and send it unless dropped)."""

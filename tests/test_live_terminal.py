@@ -1,0 +1,218 @@
+"""The live readout (fusionlab.cli.live): drawn in a real pseudo-terminal and read back."""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+import select
+import subprocess
+import sys
+import time
+
+import pytest
+from rich.console import Console
+
+from fusionlab.cli.live import run_live
+from fusionlab.errors import InputDataError
+from fusionlab.estimators.strapdown import Strapdown
+from fusionlab.estimators.zhou_hu import ZhouHuKF
+from fusionlab.kinematics.upper_limb import UpperLimb
+from fusionlab.live import LivePipeline
+from fusionlab.recording_io import save_recording
+from fusionlab.sources.synthetic.source import SyntheticArmSource
+from fusionlab.stream import stream_from_recording
+
+ANSI = re.compile(r"\x1b\[[0-9;?]*[ -/]*[@-~]|\x1b\][^\x07\x1b]*(\x07|\x1b\\)|\x1b[=>()][0-9A-Za-z]?")
+HEADER = "fusionlab live ·"
+
+
+def strip_ansi(text: str) -> str:
+    return ANSI.sub("", text).replace("\r", "")
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory):
+    d = tmp_path_factory.mktemp("live")
+    short = next(SyntheticArmSource(duration=6, rate=25).recordings([3]))
+    long = next(SyntheticArmSource(duration=30, rate=25).recordings([4]))
+    return short, save_recording(short, d / "short.npz"), save_recording(long, d / "long.npz")
+
+
+# -- in process ---------------------------------------------------------------------
+
+
+def test_redraws_are_capped_by_the_host_clock(recordings):
+    rec = recordings[0]
+    ticks = iter(i * 0.01 for i in range(100_000))  # a frame every 10 ms of host time
+    out = io.StringIO()
+    console = Console(file=out, force_terminal=True, width=140, height=60, color_system=None)
+    frames = LivePipeline({"kf": ZhouHuKF(), "strapdown": Strapdown()}, UpperLimb()).run(
+        stream_from_recording(rec))
+    summary = run_live(frames, console, refresh_per_second=4, clock=lambda: next(ticks))
+    text = strip_ansi(out.getvalue())
+    # 200 frames (50 calibrating + 150 running) over 2 s of host time: a draw at
+    # t = 0, 0.25, …, 1.75 (8), the final frame (1), and rich's own redraw on stop (1)
+    assert text.count(HEADER) == 10
+    assert summary.samples == 150 and not summary.interrupted
+    assert "counter 149" in text and "summary (stream ended): 150 samples" in text
+
+
+def test_plain_mode_prints_a_line_every_n_seconds(recordings):
+    rec = recordings[0]
+    out = io.StringIO()
+    console = Console(file=out, force_terminal=False, width=300)
+    frames = LivePipeline({"kf": ZhouHuKF()}, UpperLimb()).run(stream_from_recording(rec))
+    summary = run_live(frames, console, every_seconds=1.5)
+    lines = out.getvalue().splitlines()
+    stamps = [line.split()[0] for line in lines if line.startswith("t=")]
+    assert stamps == ["t=0.00s", "t=1.52s", "t=3.00s", "t=4.52s"]
+    assert "calibrating" in lines[0] and "kf: upper_arm=(" in lines[2] and "elbow=(" in lines[2]
+    assert summary.samples == 150
+
+
+def test_keyboard_interrupt_stops_cleanly_with_a_summary(recordings):
+    rec = recordings[0]
+
+    def frames():
+        for k, f in enumerate(LivePipeline({"kf": ZhouHuKF()}, None).run(stream_from_recording(rec))):
+            if k == 120:
+                raise KeyboardInterrupt
+            yield f
+
+    out = io.StringIO()
+    summary = run_live(frames(), Console(file=out, force_terminal=True, width=140, height=60))
+    assert summary.interrupted and summary.samples == 70  # 50 calibrating + 70 running frames seen
+    assert "summary (interrupted): 70 samples" in strip_ansi(out.getvalue())
+
+
+def test_a_stream_error_prints_the_summary_then_propagates(recordings):
+    rec = recordings[0]
+
+    def frames():
+        for k, f in enumerate(LivePipeline({"kf": ZhouHuKF()}, None).run(stream_from_recording(rec))):
+            if k == 110:
+                raise InputDataError("serial port closed", where="/dev/ttyUSB0")
+            yield f
+
+    out = io.StringIO()
+    with pytest.raises(InputDataError, match="serial port closed"):
+        run_live(frames(), Console(file=out, force_terminal=False, width=200))
+    assert "summary (stream ended): 60 samples" in out.getvalue()
+
+
+def test_cli_errors_are_one_line_with_exit_code_2(tmp_path, capsys):
+    from fusionlab.cli.main import main
+
+    assert main(["replay", str(tmp_path / "missing.npz")]) == 2
+    assert "missing.npz: no such file" in capsys.readouterr().err
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a recording")
+    assert main(["replay", str(bad), "--estimator", "no-such-filter"]) == 2
+    assert "unknown estimator 'no-such-filter'" in capsys.readouterr().err
+
+
+def test_cli_replay_plain_when_piped(recordings, capsys):
+    from fusionlab.cli.main import main
+
+    _, short, _ = recordings
+    assert main(["replay", str(short), "--estimator", "strapdown", "--body-model", "upper-limb",
+                 "--duration", "3", "--every", "0.5"]) == 0
+    out = capsys.readouterr().out
+    stamps = [line.split()[0] for line in out.splitlines() if line.startswith("t=")]
+    assert stamps == ["t=0.00s", "t=0.52s", "t=1.00s", "t=1.52s", "t=2.00s", "t=2.52s"]
+    assert "summary (stream ended): 75 samples" in out and "strapdown: upper_arm=(" in out
+
+
+# -- in a pseudo-terminal -----------------------------------------------------------
+
+
+def _spawn(args: list[str]) -> tuple[subprocess.Popen, int]:
+    master, slave = os.openpty()
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("NO_COLOR", "FORCE_COLOR", "TTY_COMPATIBLE", "TTY_INTERACTIVE", "COLUMNS", "LINES")}
+    env.update(TERM="xterm", COLUMNS="150", LINES="60", PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fusionlab.cli.main", *args], stdin=slave, stdout=slave, stderr=slave,
+        env=env, start_new_session=True, close_fds=True,
+        # make the pty the child's controlling terminal, so Ctrl-C typed into it is a SIGINT
+        preexec_fn=lambda: __import__("fcntl").ioctl(0, __import__("termios").TIOCSCTTY, 0),  # noqa: PLW1509
+    )
+    os.close(slave)
+    return proc, master
+
+
+def _read(master: int, buf: bytearray, until: float, stop=None) -> None:
+    """Read into ``buf`` until EOF, ``until`` (monotonic) or ``stop(text so far)`` is true."""
+    while time.monotonic() < until:
+        r, _, _ = select.select([master], [], [], 0.1)
+        if not r:
+            continue
+        try:
+            chunk = os.read(master, 65536)
+        except OSError:  # EIO: the child has closed the terminal
+            return
+        if not chunk:
+            return
+        buf += chunk
+        if stop is not None and stop(strip_ansi(buf.decode("utf-8", "replace"))):
+            return
+
+
+def _finish(proc: subprocess.Popen, master: int, buf: bytearray, deadline: float) -> int:
+    _read(master, buf, deadline)
+    try:
+        return proc.wait(timeout=max(1.0, deadline - time.monotonic()))
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        os.close(master)
+
+
+def test_replay_readout_in_a_pseudo_terminal(recordings):
+    _, short, _ = recordings
+    proc, master = _spawn(["replay", str(short), "--estimator", "zhou-hu-kf", "--estimator", "strapdown",
+                           "--body-model", "upper-limb", "--pace", "--speed", "3"])
+    buf = bytearray()
+    rc = _finish(proc, master, buf, time.monotonic() + 45)
+    raw = buf.decode("utf-8", "replace")
+    text = strip_ansi(raw)
+    assert rc == 0, text[-2000:]
+    assert "\x1b[" in raw  # it drew as a terminal, with cursor movement, not plain lines
+    assert "t=" not in text
+    for needle in ("zhou-hu-kf", "strapdown", "sensor upper_arm", "sensor forearm", "orientation (Euler ZYX, °)",
+                   "roll (x)", "pitch (y)", "yaw (z)", "joint positions (m", "elbow", "wrist",
+                   "rate 25.0 Hz", "dropped 0", "checksum errors 0", "hold still in the starting pose",
+                   "counter 149", "summary (stream ended): 150 samples, 5.96 s"):
+        assert needle in text, needle
+    # Euler angles and joint positions are drawn as numbers in the table cells
+    assert re.search(r"roll \(x\)\s+[+-]\d+\.\d\d\s+[+-]\d+\.\d\d", text)
+    assert re.search(r"elbow\s+[+-]0\.\d{3} [+-]0\.\d{3} [+-]0\.\d{3}\s+[+-]0\.\d{3}", text)
+    # 200 frames in ~2 s at 3x real time: at most ~4 draws a second, far fewer than frames
+    draws = text.count("fusionlab live ·")
+    counters = [int(c) for c in re.findall(r"counter (\d+)", text)]
+    assert 3 <= draws <= 20, draws
+    assert draws * 8 < 200
+    assert counters[-1] == 149 and max(counters) == 149 and len(set(counters)) >= 3
+
+
+def test_ctrl_c_in_a_pseudo_terminal_prints_the_summary(recordings):
+    _, _, long = recordings
+    proc, master = _spawn(["replay", str(long), "--estimator", "zhou-hu-kf", "--body-model", "upper-limb",
+                           "--pace"])
+    buf = bytearray()
+    deadline = time.monotonic() + 45
+    # wait until it is running (past the 2 s still period), then type Ctrl-C
+    _read(master, buf, deadline,
+          stop=lambda text: any(int(c) >= 60 for c in re.findall(r"counter (\d+)", text)))
+    assert proc.poll() is None, strip_ansi(buf.decode("utf-8", "replace"))[-2000:]
+    os.write(master, b"\x03")
+    rc = _finish(proc, master, buf, deadline)
+    text = strip_ansi(buf.decode("utf-8", "replace"))
+    assert rc == 130, text[-2000:]
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text
+    m = re.search(r"summary \(interrupted\): (\d+) samples, ([\d.]+) s, last counter (\d+)", text)
+    assert m, text[-2000:]
+    samples, counter = int(m.group(1)), int(m.group(3))
+    assert 60 <= samples < 300 and counter == samples - 1
+    assert re.search(r"zhou-hu-kf\s+upper_arm \([+-]\d", text)
