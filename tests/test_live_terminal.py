@@ -216,3 +216,29 @@ def test_ctrl_c_in_a_pseudo_terminal_prints_the_summary(recordings):
     samples, counter = int(m.group(1)), int(m.group(3))
     assert 60 <= samples < 300 and counter == samples - 1
     assert re.search(r"zhou-hu-kf\s+upper_arm \([+-]\d", text)
+
+
+def test_live_readout_against_the_emulator_in_a_pty():
+    """`fusionlab live` in a pseudo-terminal, reading the emulated Xbus Master, draws the readout."""
+    from fusionlab.xbus.emulator import Emulator
+
+    with Emulator(sensors=2, realtime=True, wakeup_timeout=0.05, seed=9) as emu:
+        proc, master = _spawn(["live", "--port", emu.path, "--rate", "25", "--duration", "4",
+                               "--body-model", "upper-limb", "--estimator", "zhou-hu-kf",
+                               "--estimator", "strapdown"])
+        buf = bytearray()
+        try:
+            _read(master, buf, time.monotonic() + 60)
+            code = proc.wait(timeout=30)
+        finally:
+            os.close(master)
+            if proc.poll() is None:
+                proc.kill()
+    text = strip_ansi(buf.decode("utf-8", "replace"))
+    assert code == 0, text[-2000:]
+    assert HEADER in text and "rate 25.0 Hz" in text and "dropped 0" in text
+    assert "sensor upper_arm" in text and "sensor forearm" in text
+    assert "zhou-hu-kf" in text and "strapdown" in text and "elbow" in text and "wrist" in text
+    drawn = text.count(HEADER)
+    assert 2 <= drawn <= 4 * 4 + 4  # about 4 redraws a second over 4 s, not one per sample (100)
+    assert "summary (stream ended)" in text
