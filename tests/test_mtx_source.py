@@ -156,3 +156,20 @@ def test_live_and_replay_commands_against_the_emulator(tmp_path, capsys):
     assert main(["replay", str(log), "--plain", "--body-model", "upper-limb"]) == 0
     replayed = capsys.readouterr().out
     assert f"{recorded.n_samples} samples" in replayed
+
+
+def test_short_stall_shows_as_a_gap_long_stall_times_out():
+    """A device that stops sending: a short stall is a counted gap, a long one a clear timeout."""
+    from fusionlab.xbus.session import DeviceTimeout
+
+    with Emulator(sensors=1, realtime=True, rate=25.0, wakeup_timeout=0.05) as emu:
+        stream = MtxSource(emu.path, rate=25.0, timeout=0.3).stream()
+        samples = [next(stream) for _ in range(5)]
+        emu.stall(0.4)  # sampling goes on inside the device: 10 samples never sent
+        samples += [next(stream) for _ in range(10)]
+        assert samples[-1].status.dropped_samples == 10
+        assert all(b.counter > a.counter for a, b in zip(samples, samples[1:], strict=False))
+        emu.stall(5.0)
+        with pytest.raises(DeviceTimeout, match="no data from the device"):
+            for _ in range(200):
+                next(stream)
