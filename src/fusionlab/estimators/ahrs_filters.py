@@ -71,6 +71,7 @@ the same math, several times faster than the broadcasting helpers on one sample.
 from __future__ import annotations
 
 import math
+from abc import abstractmethod
 from typing import Any
 
 import numpy as np
@@ -139,16 +140,17 @@ class _AhrsAdapter(Estimator):
 
     # per filter ------------------------------------------------------------------
 
+    @abstractmethod
     def _make_filter(self, rate: float) -> Any:
-        raise NotImplementedError
+        """The ahrs filter object for sample rate ``rate`` (Hz)."""
 
+    @abstractmethod
     def _start(self, q: FloatArray, acc: FloatArray, mag: FloatArray | None) -> None:
         """Set the filter's state from the ENU orientation ``q`` at the first sample."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _step(self, gyr: FloatArray, acc: FloatArray, mag: FloatArray | None) -> FloatArray:
         """Advance one sample; return the ENU orientation."""
-        raise NotImplementedError
 
 
 class AhrsMadgwick(_AhrsAdapter):
