@@ -101,3 +101,22 @@ def test_paired_tests_match_scipy_and_are_holm_adjusted(registry):
     holm = {e: (min(1.0, 2 * p) if p == lo else min(1.0, max(2 * lo, p))) for e, p in raw.items()}
     assert tests["b"]["p_holm"] == pytest.approx(holm["b"])
     assert tests["c"]["p_holm"] == pytest.approx(holm["c"])
+
+
+def test_printed_paired_table_shows_holm_adjusted_p(registry):
+    from fusionlab.metrics import MetricValue
+    from fusionlab.runner import RunOutcome
+
+    sc = parse_scenario({**DOC, "estimators": [{"name": "frozen", "label": "base"},
+                                               {"name": "frozen", "label": "b"},
+                                               {"name": "frozen", "label": "c"}]}, registry=registry)
+    plan = plan_scenario(sc, registry)
+    vals = {"base": [1, 2, 3, 4, 5, 6, 7], "b": [2, 3, 4, 5, 6, 7, 8], "c": [1.1, 1.9, 3.2, 3.9, 5.1, 6.2, 6.8]}
+    outcomes = [RunOutcome("s", f"t{i}", i, None, est, (MetricValue("imu", "rms_inclination", float(v), "deg"),))
+                for est, vs in vals.items() for i, v in enumerate(vs)]
+    result = ScenarioResult(sc, plan, outcomes)
+    tests = {t["estimator"]: t for t in result.paired_tests("s")}
+    table = next(t for t in result.tables() if "Holm-adjusted" in t.title)
+    row = next(r for r in table.rows if r[1] == "rms_inclination")
+    assert row[3][table.columns.index("b")].startswith(f"{tests['b']['p_holm']:.3g}")
+    assert tests["b"]["p_holm"] >= tests["b"]["p_value"]

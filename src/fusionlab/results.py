@@ -212,14 +212,16 @@ class ScenarioResult:
             for t in tests:
                 cells_by_key.setdefault((t["target"], t["metric"]), ["–"] * len(others))
                 i = others.index(t["estimator"])
-                p = t["p_value"]
+                p = t["p_holm"]
                 cells_by_key[(t["target"], t["metric"])][i] = (
                     "n/a" if p is None or math.isnan(p) else f"{p:.3g}" + (" *" if p < 0.05 else ""))
             prow = tuple((tg, mt, "p", tuple(cells_by_key[(tg, mt)])) for tg, mt in keys
                          if (tg, mt) in cells_by_key)
             out.append(Table(
-                f"{src}: paired Wilcoxon signed-rank test against {self.scenario.baseline} (p, two-sided)",
-                others, prow, ("* p < 0.05, uncorrected for multiple comparisons",)))
+                f"{src}: paired Wilcoxon signed-rank test against {self.scenario.baseline} "
+                "(two-sided p, Holm-adjusted per row)",
+                others, prow, ("* adjusted p < 0.05; raw p, rank-biserial effect sizes and median "
+                               "differences are in results.json and paired_<source>.csv",)))
         return out
 
     def paired_tests(self, source: str) -> list[dict[str, Any]]:
