@@ -133,7 +133,12 @@ def test_checksum_burst_is_counted_not_fatal(device):
     before = [next(packets) for _ in range(5)]
     emu.corrupt_checksums(7)
     emu.send_garbage(bytes(range(0, 250, 3)))
-    after = [next(packets) for _ in range(20)]
+    # the emulator runs ahead of the reader (realtime=False): read until the burst
+    # has passed through, then some more
+    after = []
+    while session.stats.checksum_errors < 7 and len(after) < 5000:
+        after.append(next(packets))
+    after += [next(packets) for _ in range(20)]
     assert session.stats.checksum_errors == 7
     assert session.stats.bytes_skipped > 0
     assert session.counter.missing == 7  # the corrupted frames are lost samples
