@@ -427,3 +427,15 @@ def test_broken_sources_fail_their_check(params, check, match):
 def test_invalid_input_error_is_input_data_error():
     # the kit accepts ValueError; fusionlab's base raises InputDataError, a ValueError
     assert issubclass(InputDataError, ValueError)
+
+
+def test_plugin_registration_check_can_fail():
+    from fusionlab.estimators.strapdown import Strapdown
+    from fusionlab.testing import check_plugin_registration
+
+    with pytest.raises(AssertionError, match="not installed"):
+        check_plugin_registration("no-such-fusionlab-plugin", {"x": Strapdown})
+    # fusionlab itself registers strapdown, but from fusionlab, not from this "plugin"
+    with pytest.raises(AssertionError, match="loads"):
+        check_plugin_registration("fusionlab", {"strapdown": object})
+    check_plugin_registration("fusionlab", {"strapdown": Strapdown})

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.metadata as md
 import math
 from functools import cache
 
@@ -18,6 +17,7 @@ from fusionlab.data import broad_sample_trials
 from fusionlab.errors import InputDataError, ParameterError, PluginError
 from fusionlab.estimators import Estimator
 from fusionlab.sources.broad import load_broad_trial
+from fusionlab.testing import check_plugin_registration
 
 G = 9.81
 
@@ -243,25 +243,11 @@ def test_nine_d_without_magnetometer_raises() -> None:
 # -- registration ---------------------------------------------------------------------------
 
 
-def _installed() -> bool:
-    try:
-        md.distribution("fusionlab-imufusion")
-    except md.PackageNotFoundError:
-        return False
-    return True
-
-
-@pytest.mark.skipif(not _installed(), reason="fusionlab-imufusion is not installed (pip install -e)")
 def test_registered_through_entry_point(monkeypatch: pytest.MonkeyPatch) -> None:
-    from fusionlab.registry import build_registry
-
     monkeypatch.delenv("FUSIONLAB_DISABLE_PLUGIN_AUTOLOAD", raising=False)
-    comp = build_registry().get("estimator", "imufusion")
-    assert comp.origin.distribution == "fusionlab-imufusion"
-    assert comp.origin.version == md.version("fusionlab-imufusion")
-    cls = comp.load()
-    assert cls is ImuFusion and issubclass(cls, Estimator)
-    assert cls.param_names() == [
+    check_plugin_registration("fusionlab-imufusion", {"imufusion": ImuFusion})
+    assert issubclass(ImuFusion, Estimator)
+    assert ImuFusion.param_names() == [
         "gain", "gyroscope_range", "acceleration_rejection", "magnetic_rejection",
         "rejection_timeout", "use_magnetometer",
     ]

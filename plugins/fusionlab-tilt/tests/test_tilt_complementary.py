@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.metadata as md
 import math
 
 import numpy as np
@@ -12,6 +11,7 @@ from fusionlab_tilt.filter import TiltComplementary
 from fusionlab.errors import ParameterError
 from fusionlab.estimators import Estimator
 from fusionlab.quaternion import conjugate, from_rotvec, multiply, rotate, to_euler_zyx, to_rotvec
+from fusionlab.testing import check_plugin_registration
 
 G = 9.81
 UP = np.array([0.0, 0.0, 1.0])
@@ -120,22 +120,8 @@ def test_bad_gain(gain) -> None:
         TiltComplementary(gain=gain)
 
 
-def _installed() -> bool:
-    try:
-        md.distribution("fusionlab-tilt")
-    except md.PackageNotFoundError:
-        return False
-    return True
-
-
-@pytest.mark.skipif(not _installed(), reason="fusionlab-tilt is not installed (pip install -e)")
 def test_registered_through_entry_point(monkeypatch: pytest.MonkeyPatch) -> None:
-    from fusionlab.registry import build_registry
-
     monkeypatch.delenv("FUSIONLAB_DISABLE_PLUGIN_AUTOLOAD", raising=False)
-    comp = build_registry().get("estimator", "tilt-complementary")
-    assert comp.origin.distribution == "fusionlab-tilt"
-    assert comp.origin.version == md.version("fusionlab-tilt")
-    cls = comp.load()
-    assert cls is TiltComplementary and issubclass(cls, Estimator)
-    assert cls.param_names() == ["gain"]
+    check_plugin_registration("fusionlab-tilt", {"tilt-complementary": TiltComplementary})
+    assert issubclass(TiltComplementary, Estimator)
+    assert TiltComplementary.param_names() == ["gain"]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.metadata as md
 import math
 from functools import cache
 
@@ -18,6 +17,7 @@ from fusionlab.errors import InputDataError, ParameterError
 from fusionlab.estimators import Estimator
 from fusionlab.recording import Recording
 from fusionlab.sources.broad import load_broad_trial
+from fusionlab.testing import check_plugin_registration
 
 TRIALS = [p.name[:2] for p in broad_sample_trials()]
 UNDISTURBED = ("02", "07", "11")
@@ -330,23 +330,8 @@ def test_non_contiguous_input_is_handled() -> None:
 # -- registration -------------------------------------------------------------------------
 
 
-def _installed() -> bool:
-    try:
-        md.distribution("fusionlab-vqf")
-    except md.PackageNotFoundError:
-        return False
-    return True
-
-
-@pytest.mark.skipif(not _installed(), reason="fusionlab-vqf is not installed (pip install -e)")
 def test_registered_through_entry_point(monkeypatch: pytest.MonkeyPatch) -> None:
-    from fusionlab.registry import build_registry
-
     monkeypatch.delenv("FUSIONLAB_DISABLE_PLUGIN_AUTOLOAD", raising=False)
-    reg = build_registry()
-    for name, cls in (("vqf", Vqf), ("vqf-basic", VqfBasic), ("vqf-offline", VqfOffline)):
-        comp = reg.get("estimator", name)
-        assert comp.origin.distribution == "fusionlab-vqf"
-        assert comp.origin.version == md.version("fusionlab-vqf")
-        assert comp.load() is cls and issubclass(cls, Estimator)
-    assert reg.load("estimator", "vqf").param_names()[:2] == ["tau_acc", "tau_mag"]
+    check_plugin_registration("fusionlab-vqf", {"vqf": Vqf, "vqf-basic": VqfBasic, "vqf-offline": VqfOffline})
+    assert all(issubclass(c, Estimator) for c in (Vqf, VqfBasic, VqfOffline))
+    assert Vqf.param_names()[:2] == ["tau_acc", "tau_mag"]

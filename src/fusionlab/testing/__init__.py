@@ -29,6 +29,7 @@ from .estimator_checks import (
     get_tags,
     parametrize_with_checks,
 )
+from .registration import check_plugin_registration
 from .source_checks import (
     SOURCE_CHECKS,
     check_source,
@@ -40,6 +41,7 @@ from .source_checks import (
 )
 
 __all__ = [
+    "check_plugin_registration",
     "ALL_CHECKS",
     "CHECK_NAMES",
     "KNOWN_TAGS",
