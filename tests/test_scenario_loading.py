@@ -113,3 +113,39 @@ def test_file_errors_name_the_file(tmp_path, registry):
     with pytest.raises(ScenarioError) as info:
         load_scenario(bad, registry=registry)
     assert str(bad) in str(info.value) and "TOML" in info.value.message
+
+
+def test_body_model_sweep_runs_every_estimator_once_per_variant():
+    data = {
+        "scenario": {"name": "t"},
+        "sources": [{"name": "synthetic-arm", "label": "s"}],
+        "estimators": [{"name": "strapdown"}, {"name": "zhou-hu-kf", "label": "kf"}],
+        "body_model": {"name": "upper-limb", "params": {"upper_arm_length": 0.31}},
+        "sweeps": [{"target": "body_model", "param": "limit_displacement", "values": [False, True]}],
+    }
+    sc = parse_scenario(data, file="x.toml")
+    assert [e.label for e in sc.estimators] == [
+        "strapdown [limit_displacement=False]", "strapdown [limit_displacement=True]",
+        "kf [limit_displacement=False]", "kf [limit_displacement=True]"]
+    variants = [sc.body_model_for(e) for e in sc.estimators]
+    assert [v.params["limit_displacement"] for v in variants] == [False, True, False, True]
+    # the variant keeps the body model's other parameters
+    assert all(v.params["upper_arm_length"] == 0.31 for v in variants)
+    assert sc.baseline == "strapdown [limit_displacement=False]"
+
+
+def test_body_model_sweep_without_a_body_model_is_refused(registry):
+    e = error_of(doc(sweeps=[{"target": "body_model", "param": "x", "values": [1]}]), registry)
+    assert e.where == "x.toml: sweeps[0].target" and "[body_model]" in e.message
+
+
+def test_paired_sources_and_baseline_source(registry):
+    two = [{"name": "still", "label": "s"}, {"name": "still", "label": "t"}]
+    sc = parse_scenario(doc(sources=two, scenario={"name": "t", "paired": "sources", "baseline_source": "t"}),
+                        file="x.toml", registry=registry)
+    assert sc.paired == "sources" and sc.baseline_source == "t"
+    assert parse_scenario(doc(sources=two), file="x.toml", registry=registry).baseline_source == "s"
+    e = error_of(doc(scenario={"name": "t", "paired": "speeds"}), registry)
+    assert e.where == "x.toml: scenario.paired" and "'sources'" in (e.hint or "")
+    e = error_of(doc(sources=two, scenario={"name": "t", "baseline_source": "u"}), registry)
+    assert e.where == "x.toml: scenario.baseline_source"

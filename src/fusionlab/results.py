@@ -315,13 +315,17 @@ class ScenarioResult:
         components = []
         for spec in (*sc.sources, *sc.estimators, *([sc.body_model] if sc.body_model else [])):
             origin = reg.get(spec.kind, spec.name).origin  # type: ignore[arg-type]
-            components.append({"kind": spec.kind, "name": spec.name, "label": spec.label,
-                               "params": dict(spec.params), "plugin": origin.plugin,
-                               "distribution": origin.distribution, "version": origin.version})
+            entry = {"kind": spec.kind, "name": spec.name, "label": spec.label,
+                     "params": dict(spec.params), "plugin": origin.plugin,
+                     "distribution": origin.distribution, "version": origin.version}
+            if spec.body_model is not None:
+                entry["body_model"] = {"name": spec.body_model.name, "params": dict(spec.body_model.params)}
+            components.append(entry)
         return {
             "scenario": {"name": sc.name, "description": sc.description, "file": sc.path,
                          "repetitions": sc.repetitions, "seed": sc.seed,
                          "initial_orientation": sc.initial_orientation, "baseline": sc.baseline,
+                         "paired": sc.paired, "baseline_source": sc.baseline_source,
                          "as_loaded": _jsonable(sc.raw)},
             "seeds": list(self.plan.seeds),
             "components": components,

@@ -229,7 +229,8 @@ def _run_one(reg: Registry, scenario: Scenario, source: str, recording: Recordin
     try:
         estimator = _instantiate(reg, est_spec)
         sensor_q = estimate_sensors(estimator, recording, scenario.initial_orientation)
-        body = _instantiate(reg, scenario.body_model) if scenario.body_model else None
+        body_spec = scenario.body_model_for(est_spec)
+        body = _instantiate(reg, body_spec) if body_spec is not None else None
         metrics = evaluate_run(recording, sensor_q, body, alignment=scenario.reference_alignment)
     except Exception as exc:  # noqa: BLE001 - reported in the table, never fatal
         return RunOutcome(source, recording.name, rep, seed, est_spec.label, error=describe_error(exc),

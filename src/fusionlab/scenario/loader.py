@@ -10,6 +10,7 @@ constructing it once). Every message names the file and the key path, for exampl
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -18,11 +19,11 @@ from typing import Any
 from ..errors import FusionlabError, ParameterError, ScenarioError
 from ..registry import Kind, Registry, get_registry
 from . import params as P
-from .model import INITIAL_ORIENTATIONS, REFERENCE_ALIGNMENTS, ComponentSpec, Scenario, SweepSpec
+from .model import INITIAL_ORIENTATIONS, PAIRINGS, REFERENCE_ALIGNMENTS, ComponentSpec, Scenario, SweepSpec
 
 _TOP_KEYS = ("scenario", "sources", "estimators", "body_model", "metrics", "sweeps", "tuning")
 _SCENARIO_KEYS = ("name", "description", "repetitions", "seed", "initial_orientation", "baseline",
-                  "reference_alignment")
+                  "reference_alignment", "paired", "baseline_source")
 _COMPONENT_KEYS = ("name", "label", "params")
 _SWEEP_KEYS = ("target", "param", "values")
 _METRICS_KEYS = ("include",)
@@ -135,9 +136,16 @@ def parse_scenario(data: Mapping[str, Any], *, file: str = "<scenario>",
                                 f"did you mean {close[0]!r}?" if close else "valid: " + ", ".join(known))
         metrics = tuple(include)
 
-    sweeps = _sweeps(ctx, reg, data, {"sources": sources, "estimators": estimators})
+    sweeps = _sweeps(ctx, reg, data, {"sources": sources, "estimators": estimators},
+                     body_model=body_model)
     sources = _expand(ctx, reg, sources, [s for s in sweeps if s.target.startswith("sources.")])
     estimators = _expand(ctx, reg, estimators, [s for s in sweeps if s.target.startswith("estimators.")])
+    body_sweeps = [s for s in sweeps if s.target == "body_model"]
+    if body_sweeps:
+        assert body_model is not None  # checked by _sweeps
+        variants = _expand(ctx, reg, [body_model], body_sweeps)
+        estimators = [replace(e, label=f"{e.label} {v.label[len(body_model.label) + 1:]}", body_model=v)
+                      for e in estimators for v in variants]
 
     labels = [e.label for e in estimators]
     baseline = ctx.get(head, "baseline", "scenario", str, "an estimator label", labels[0])
@@ -145,6 +153,17 @@ def parse_scenario(data: Mapping[str, Any], *, file: str = "<scenario>",
         close = P.closest(baseline, labels)
         raise ctx.error("scenario.baseline", f"no estimator is labelled {baseline!r}",
                         f"did you mean {close[0]!r}?" if close else "labels: " + ", ".join(labels))
+
+    paired = ctx.get(head, "paired", "scenario", str, "a string", "estimators")
+    if paired not in PAIRINGS:
+        raise ctx.error("scenario.paired", f"unknown value {paired!r}",
+                        f"expected one of {', '.join(map(repr, PAIRINGS))}")
+    source_labels = [s.label for s in sources]
+    baseline_source = ctx.get(head, "baseline_source", "scenario", str, "a source label", source_labels[0])
+    if baseline_source not in source_labels:
+        close = P.closest(baseline_source, source_labels)
+        raise ctx.error("scenario.baseline_source", f"no source is labelled {baseline_source!r}",
+                        f"did you mean {close[0]!r}?" if close else "labels: " + ", ".join(source_labels))
 
     tuning = None
     if "tuning" in data:
@@ -157,7 +176,7 @@ def parse_scenario(data: Mapping[str, Any], *, file: str = "<scenario>",
     return Scenario(
         name=name, description=description, path=None if file.startswith("<") else file,
         repetitions=repetitions, seed=seed, initial_orientation=init, baseline=baseline,
-        reference_alignment=alignment,
+        reference_alignment=alignment, paired=paired, baseline_source=baseline_source,
         sources=tuple(sources), estimators=tuple(estimators), body_model=body_model,
         metrics=metrics, sweeps=tuple(sweeps), tuning=tuning, raw=dict(data),
     )
@@ -259,7 +278,7 @@ def _instantiate(ctx: _Ctx, cls: type, params: Mapping[str, Any], key: str) -> N
 
 
 def _sweeps(ctx: _Ctx, reg: Registry, data: Mapping[str, Any],
-            lists: Mapping[str, list[ComponentSpec]]) -> list[SweepSpec]:
+            lists: Mapping[str, list[ComponentSpec]], *, body_model: ComponentSpec | None) -> list[SweepSpec]:
     if "sweeps" not in data:
         return []
     items = data["sweeps"]
@@ -269,20 +288,26 @@ def _sweeps(ctx: _Ctx, reg: Registry, data: Mapping[str, Any],
     for i, t in enumerate(items):
         key = f"sweeps[{i}]"
         ctx.check_keys(t, _SWEEP_KEYS, key)
-        target = ctx.get(t, "target", key, str, "'estimators.<label>' or 'sources.<label>'")
-        group, _, label = target.partition(".")
-        if group not in lists:
-            raise ctx.error(f"{key}.target", f"target {target!r} must start with 'estimators.' or 'sources.'")
-        labels = [c.label for c in lists[group]]
-        if label not in labels:
-            close = P.closest(label, labels)
-            raise ctx.error(f"{key}.target", f"no entry in {group} is labelled {label!r}",
-                            f"did you mean '{group}.{close[0]}'?" if close else "labels: " + ", ".join(labels))
+        target = ctx.get(t, "target", key, str, "'estimators.<label>', 'sources.<label>' or 'body_model'")
+        if target == "body_model":
+            if body_model is None:
+                raise ctx.error(f"{key}.target", "target 'body_model' needs a [body_model] table")
+            spec = body_model
+        else:
+            group, _, label = target.partition(".")
+            if group not in lists:
+                raise ctx.error(f"{key}.target", f"target {target!r} must start with 'estimators.' or "
+                                "'sources.', or be 'body_model'")
+            labels = [c.label for c in lists[group]]
+            if label not in labels:
+                close = P.closest(label, labels)
+                raise ctx.error(f"{key}.target", f"no entry in {group} is labelled {label!r}",
+                                f"did you mean '{group}.{close[0]}'?" if close else "labels: " + ", ".join(labels))
+            spec = next(c for c in lists[group] if c.label == label)
         param = ctx.get(t, "param", key, str, "a parameter name")
         values = ctx.get(t, "values", key, list, "an array of values")
         if not values:
             raise ctx.error(f"{key}.values", "needs at least one value")
-        spec = next(c for c in lists[group] if c.label == label)
         cls = reg.load(spec.kind, spec.name)  # type: ignore[arg-type]
         schema = P.signature_params(cls)
         if param not in schema:
@@ -298,7 +323,7 @@ def _sweeps(ctx: _Ctx, reg: Registry, data: Mapping[str, Any],
 def _expand(ctx: _Ctx, reg: Registry, specs: list[ComponentSpec], sweeps: list[SweepSpec]) -> list[ComponentSpec]:
     out: list[ComponentSpec] = []
     for spec in specs:
-        mine = [s for s in sweeps if s.target.split(".", 1)[1] == spec.label]
+        mine = [s for s in sweeps if s.target == "body_model" or s.target.split(".", 1)[1] == spec.label]
         if not mine:
             out.append(spec)
             continue

@@ -18,6 +18,10 @@ INITIAL_ORIENTATIONS: tuple[str, ...] = ("static", "accelerometer", "truth")
 #: How a reference from another frame is aligned before scoring (see
 #: :func:`fusionlab.runner.align_reference`).
 REFERENCE_ALIGNMENTS: tuple[str, ...] = ("none", "heading", "heading+sensor", "world", "world+sensor")
+#: What the paired tests compare: every estimator against the baseline estimator on
+#: each source, or every source (condition) against the baseline source for each
+#: estimator (e.g. speeds, sensor placements), pairs matched by repetition.
+PAIRINGS: tuple[str, ...] = ("estimators", "sources")
 
 
 @dataclass(frozen=True)
@@ -36,6 +40,10 @@ class ComponentSpec:
         Keyword arguments for the component's constructor, already type-checked.
     key_path:
         Where it came from in the file (``"estimators[2]"``), for messages.
+    body_model:
+        Estimators only: the body model this estimator's runs use instead of the
+        scenario's (set by a ``target = "body_model"`` sweep, which runs every
+        estimator once per body-model variant), or ``None``.
     """
 
     kind: str
@@ -43,13 +51,15 @@ class ComponentSpec:
     label: str
     params: Mapping[str, Any] = field(default_factory=dict)
     key_path: str = ""
+    body_model: ComponentSpec | None = None
 
 
 @dataclass(frozen=True)
 class SweepSpec:
     """A parameter sweep: one labelled component run once per value.
 
-    ``target`` is ``"estimators.<label>"`` or ``"sources.<label>"``.
+    ``target`` is ``"estimators.<label>"``, ``"sources.<label>"`` or ``"body_model"``
+    (every estimator is then run once per body-model variant).
     """
 
     target: str
@@ -78,6 +88,13 @@ class Scenario:
         accelerometer sample, yaw 0) or ``"truth"`` (the true initial orientation).
     baseline:
         Estimator label the paired tests compare every other estimator against.
+    paired:
+        ``"estimators"`` (default): paired tests of each estimator against
+        ``baseline`` within each source; ``"sources"``: of each source against
+        ``baseline_source`` for each estimator (conditions such as speeds).
+    baseline_source:
+        Source label the ``paired = "sources"`` tests compare against (default:
+        the first source).
     reference_alignment:
         ``"none"`` (default), or how the reference orientations are first aligned
         with each estimate by least squares over the trial (orientation-only
@@ -110,6 +127,12 @@ class Scenario:
     body_model: ComponentSpec | None
     metrics: tuple[str, ...] = ()
     reference_alignment: str = "none"
+    paired: str = "estimators"
+    baseline_source: str = ""
     sweeps: tuple[SweepSpec, ...] = ()
     tuning: Any = None
     raw: Mapping[str, Any] = field(default_factory=dict)
+
+    def body_model_for(self, estimator: ComponentSpec) -> ComponentSpec | None:
+        """The body model ``estimator``'s runs use (its own variant, or the scenario's)."""
+        return estimator.body_model if estimator.body_model is not None else self.body_model
