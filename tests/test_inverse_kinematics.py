@@ -212,3 +212,26 @@ def test_source_passes_segment_lengths_to_path_motions() -> None:
     ).meta["motion"]
     with pytest.raises(ParameterError, match="leaves the arm's reach"):
         SyntheticArmSource(motion="rectangle", upper_arm_length=0.2, forearm_length=0.2)
+
+
+@pytest.mark.parametrize("name", ["circle", "rectangle"])
+def test_every_subject_puts_the_wrist_on_the_designed_path(name: str) -> None:
+    """Independent of the simulator's own record: forward kinematics (rotation-matrix
+    columns) of the simulated segment orientations with each subject's lengths lands
+    within a millimetre of the designed path, and on the desk plane."""
+    from fusionlab.sources.synthetic.subjects import SUBJECTS
+
+    src = SyntheticArmSource(motion=name, duration=12.0, sensor_model="ideal",
+                             subjects=tuple(SUBJECTS), period=6.0)
+    for rec in src.recordings([0]):
+        lu, lf = (rec.meta["true_segment_lengths"][s] for s in ("upper_arm", "forearm"))
+        seg = rec.truth.segment_orientations
+        wrist = (lu * quat.to_matrix(seg["upper_arm"])[:, :, 0]
+                 + lf * quat.to_matrix(seg["forearm"])[:, :, 0])
+        on_path = rec.time >= 3.0  # after the still period and the ramp
+        designed = rec.truth.joint_positions["wrist_path"]
+        assert np.max(np.linalg.norm(wrist - designed, axis=1)) < 1e-3
+        np.testing.assert_allclose(wrist[on_path, 2], -0.30, atol=1e-3)
+        if name == "circle":
+            horiz = np.linalg.norm(wrist[on_path, :2] - [0.27, 0.0], axis=1)
+            assert np.max(np.abs(horiz - 0.1)) < 1e-3

@@ -9,7 +9,13 @@ import pytest
 
 from fusionlab import quaternion as quat
 from fusionlab.kinematics.arm import STARTING_POSES, forward_kinematics
-from fusionlab.sources.synthetic.motion import ConstantRate, Elevation, Sinusoid, Static
+from fusionlab.sources.synthetic.motion import (
+    ConstantRate,
+    Elevation,
+    Sinusoid,
+    Static,
+    make_motion,
+)
 from fusionlab.sources.synthetic.simulator import (
     GRAVITY,
     SensorMount,
@@ -235,3 +241,127 @@ def test_recording_layout() -> None:
     np.testing.assert_allclose(rec.time, np.arange(100) / 25.0)
     assert rec.sensors["forearm"].placement.segment == "forearm"
     assert rec.sensors["forearm"].placement.position == (0.24, 0.0, 0.02)
+
+
+def test_moving_the_sensor_with_the_mtx_model_keeps_the_gyro_and_adds_the_lever_arm() -> None:
+    """Same seed, MTx errors, forearm sensor moved 7 cm towards the elbow: every gyro
+    and magnetometer sample is bit-identical, and the accelerometers differ by the
+    lever-arm term seen through the sensor's own (I + C) misalignment, to within one
+    quantisation step."""
+    from fusionlab.sources.synthetic import SyntheticArmSource
+    from fusionlab.sources.synthetic.sensor_model import PRESETS
+
+    common = {"motion": "sinusoid", "period": 2.0, "duration": 8.0, "rate": 50.0,
+              "sensor_model": "mtx"}
+    near = next(SyntheticArmSource(forearm_sensor_position=(0.17, 0.0, 0.02), **common)
+                .recordings([42]))
+    far = next(SyntheticArmSource(forearm_sensor_position=(0.24, 0.0, 0.02), **common)
+               .recordings([42]))
+    for name in ("upper_arm", "forearm"):
+        np.testing.assert_array_equal(near.sensors[name].gyr, far.sensors[name].gyr)
+        np.testing.assert_array_equal(near.sensors[name].mag, far.sensors[name].mag)
+    np.testing.assert_array_equal(near.sensors["upper_arm"].acc, far.sensors["upper_arm"].acc)
+
+    motion = make_motion("sinusoid", period=2.0)
+    w, alpha = _world_rates(motion, far.time, 1)
+    d = quat.rotate(far.truth.segment_orientations["forearm"], np.array([0.07, 0.0, 0.0]))
+    lever_world = np.cross(alpha, d) + np.cross(w, np.cross(w, d))
+    lever = quat.rotate(quat.conjugate(far.truth.sensor_orientations["forearm"]), lever_world)
+    diff = far.sensors["forearm"].acc - near.sensors["forearm"].acc
+    # diff = (I + C) lever + rounding: fit the 3x3 gain, then check what is left
+    gain, *_ = np.linalg.lstsq(lever, diff, rcond=None)
+    gain = gain.T
+    lsb = PRESETS["mtx"].acc.lsb[0]
+    assert np.max(np.abs(gain - np.eye(3))) < 5 * math.radians(0.1)  # 5σ of the MTx misalignment
+    assert np.max(np.abs(diff - lever @ gain.T)) <= lsb * (1 + 1e-6) + 1e-5
+    assert np.abs(lever).max() > 1.0  # the lever-arm term is far above the rounding
+    # and the plain lever-arm term already explains the difference to misalignment level
+    assert np.max(np.abs(diff - lever)) < 0.01 * np.abs(lever).max() + lsb
+
+
+def _sensor_world_position(motion, mount, t, lu=0.30, lf=0.25):
+    q_u, q_f = motion.orientations(t)
+    shoulder = motion.shoulder_position(t)
+    elbow = shoulder + lu * quat.to_matrix(q_u)[:, :, 0]
+    q_seg, joint = (q_u, shoulder) if mount.segment == "upper_arm" else (q_f, elbow)
+    return joint + quat.to_matrix(q_seg) @ np.asarray(mount.position)
+
+
+@pytest.mark.parametrize("motion_name", ["drink", "static"])
+def test_swaying_shoulder_is_felt_by_both_accelerometers(motion_name: str) -> None:
+    sway = make_motion(motion_name, shoulder_motion_m=0.04, shoulder_period=2.5)
+    fixed = make_motion(motion_name)
+    rec = simulate_ideal(sway, MOUNTS, rate=50.0, duration=12.0)
+    ref = simulate_ideal(fixed, MOUNTS, rate=50.0, duration=12.0)
+    t = rec.time
+    # 1. against a second-order central difference of the sensor's world position,
+    #    computed here from the motion alone
+    h = 1e-3
+    for name, mount in MOUNTS.items():
+        p = [_sensor_world_position(sway, mount, t + k * h) for k in (-1, 0, 1)]
+        acc_fd = (p[2] - 2 * p[1] + p[0]) / h**2
+        q = rec.truth.sensor_orientations[name]
+        acc_world = quat.rotate(q, rec.sensors[name].acc) - UP
+        np.testing.assert_allclose(acc_world, acc_fd, atol=2e-4)
+        np.testing.assert_array_equal(rec.sensors[name].gyr, ref.sensors[name].gyr)
+    # 2. after the ramp the extra acceleration is the analytic one of the sway
+    after = t >= sway.static_duration + sway.ramp_duration
+    tau = t[after] - sway.static_duration
+    om = 2 * math.pi / 2.5
+    a_sh = np.zeros((after.sum(), 3))
+    a_sh[:, 0] = -0.04 * om**2 * np.sin(om * tau)
+    a_sh[:, 2] = -0.5 * 0.04 * (2 * om) ** 2 * np.sin(2 * om * tau)
+    for name in MOUNTS:
+        q = rec.truth.sensor_orientations[name][after]
+        extra = quat.rotate(q, rec.sensors[name].acc[after] - ref.sensors[name].acc[after])
+        np.testing.assert_allclose(extra, a_sh, atol=1e-6)
+    assert np.abs(a_sh).max() > 0.4
+    # 3. the true joints move with the shoulder; still while the subject is still
+    joints, joints0 = rec.truth.joint_positions, ref.truth.joint_positions
+    for j in ("elbow", "wrist"):
+        np.testing.assert_allclose(joints[j] - joints0[j], joints["shoulder"], atol=1e-12)
+    expected = np.zeros((after.sum(), 3))
+    expected[:, 0] = 0.04 * np.sin(om * tau)
+    expected[:, 2] = 0.02 * np.sin(2 * om * tau)
+    np.testing.assert_allclose(joints["shoulder"][after], expected, atol=1e-12)
+    np.testing.assert_array_equal(joints["shoulder"][: rec.static_samples], 0.0)
+
+
+def test_held_starting_pose_error_offsets_the_calibrated_mount_by_the_angle() -> None:
+    from fusionlab.kinematics.upper_limb import UpperLimb
+
+    angle = math.radians(12.0)
+    errors = {"upper_arm": angle * np.array([0.6, -0.8, 0.0]),
+              "forearm": angle * np.array([0.0, 0.6, 0.8])}
+    motion = make_motion("reach")
+    rec = simulate_ideal(motion, MOUNTS, rate=25.0, duration=8.0, start_pose_error=errors)
+    ref = simulate_ideal(motion, MOUNTS, rate=25.0, duration=8.0)
+    n0 = rec.static_samples
+    seg, seg0 = rec.truth.segment_orientations, ref.truth.segment_orientations
+    after = rec.time >= motion.static_duration + motion.ramp_duration
+    for s in ("upper_arm", "forearm"):
+        # held rotated by exactly the error about the declared pose, the designed motion later
+        held = quat.multiply(seg[s][:n0], quat.conjugate(STARTING_POSES["paper"][s]))
+        np.testing.assert_allclose(quat.to_rotvec(held), np.tile(errors[s], (n0, 1)), atol=1e-12)
+        np.testing.assert_array_equal(seg[s][after], seg0[s][after])
+    # the still accelerometer reads gravity in the pose actually held
+    for name, imu in rec.sensors.items():
+        q = rec.truth.sensor_orientations[name][:n0]
+        np.testing.assert_allclose(imu.acc[:n0], quat.rotate(quat.conjugate(q), UP), atol=1e-9)
+    body = UpperLimb()
+    body.calibrate({m.segment: rec.truth.sensor_orientations[n][:n0] for n, m in MOUNTS.items()})
+    for name, mount in MOUNTS.items():
+        off = quat.angle_between(body.alignment_[mount.segment], np.asarray(mount.rotation))
+        assert off == pytest.approx(angle, abs=1e-9)
+    pose = body.solve({m.segment: rec.truth.sensor_orientations[n] for n, m in MOUNTS.items()},
+                      rate=25.0)
+    for s in ("upper_arm", "forearm"):
+        err = quat.angle_between(pose.segment_orientations[s], seg[s])
+        np.testing.assert_allclose(err[after], angle, atol=1e-9)  # for the whole trial
+
+
+def test_start_pose_error_names_a_bad_segment() -> None:
+    from fusionlab.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="start_pose_error"):
+        simulate_ideal(Sinusoid(), MOUNTS, duration=4.0, start_pose_error={"hand": (0.1, 0, 0)})

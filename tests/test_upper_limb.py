@@ -289,7 +289,7 @@ def test_params_round_trip_and_registration():
     model = UpperLimb(upper_arm_length=0.33, limit_displacement=True)
     assert model.get_params() == {
         "upper_arm_length": 0.33,
-        "forearm_length": 0.25,
+        "forearm_length": None,
         "starting_pose": "paper",
         "limit_displacement": True,
         "max_step_angle_deg": 10.0,

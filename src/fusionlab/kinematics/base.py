@@ -2,8 +2,10 @@
 
 A body model turns the world orientations of body-worn sensors into the world
 orientations of the segments they are on and the world positions of the joints.
-It first finds the fixed sensor-to-segment alignment from the samples during which
-the subject holds a declared starting pose (:meth:`BodyModel.calibrate`), then maps
+It may first read subject data carried by the recording, such as measured segment
+lengths (:meth:`BodyModel.adopt_recording`), then finds the fixed sensor-to-segment
+alignment from the samples during which the subject holds a declared starting pose
+(:meth:`BodyModel.calibrate`), then maps
 every sample (:meth:`BodyModel.solve` in batch; :meth:`BodyModel.start` /
 :meth:`BodyModel.update` online, with the same results).
 
@@ -17,10 +19,13 @@ import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from ..recording import Recording
 
 FloatArray = NDArray[np.float64]
 
@@ -59,6 +64,12 @@ class BodyModel(ABC):
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"{type(self).__name__}({args})"
+
+    def adopt_recording(self, recording: Recording) -> None:
+        """Take what the model needs to know about the subject from the recording
+        (for example measured segment lengths in ``recording.meta``) before
+        :meth:`calibrate`. The runner calls it once per recording; the default does
+        nothing. Parameters set explicitly must win over the recording."""
 
     @abstractmethod
     def calibrate(self, static_orientations: Mapping[str, FloatArray]) -> None:

@@ -15,6 +15,13 @@ The paper writes the lower-arm length in the elbow equation; the shoulder-to-elb
 segment is the upper arm, so ``upper_arm_length`` places the elbow and
 ``forearm_length`` only the wrist.
 
+Segment lengths: the paper measured each subject's limbs before testing. A length
+given as a parameter is used as is; a length left at ``None`` is taken from the
+recording's ``meta["segment_lengths"]`` (what the experimenter measured, metres;
+:meth:`UpperLimb.adopt_recording`, called by the runner before calibration), and
+failing that is 0.30 m (upper arm) or 0.25 m (forearm). The lengths in use are in
+:attr:`UpperLimb.segment_lengths_`.
+
 Displacement limit (eq. 20, optional, ``limit_displacement=True``): between two
 neighbouring samples a segment is assumed to turn by at most ``θ``. A rotation by
 ``θ`` moves a point at distance ``L`` from the rotation centre along a chord of
@@ -42,6 +49,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -52,7 +60,13 @@ from ..validation import check_positive
 from .arm import JOINTS, SEGMENTS, STARTING_POSES, FloatArray, forward_kinematics
 from .base import BodyModel, Pose
 
+if TYPE_CHECKING:
+    from ..recording import Recording
+
 _Vec = tuple[float, float, float]
+
+#: Lengths used when neither the scenario nor the recording gives one, metres.
+DEFAULT_LENGTHS: dict[str, float] = {"upper_arm": 0.30, "forearm": 0.25}
 
 
 
@@ -87,9 +101,11 @@ class UpperLimb(BodyModel):
     Parameters
     ----------
     upper_arm_length:
-        Shoulder-to-elbow length, metres (> 0). Default 0.30.
+        Shoulder-to-elbow length, metres (> 0); ``None`` (default) = the recording's
+        measured length (``meta["segment_lengths"]["upper_arm"]``), else 0.30.
     forearm_length:
-        Elbow-to-wrist-centre length, metres (> 0). Default 0.25.
+        Elbow-to-wrist-centre length, metres (> 0); ``None`` (default) = the
+        recording's ``meta["segment_lengths"]["forearm"]``, else 0.25.
     starting_pose:
         Key of :data:`fusionlab.kinematics.arm.STARTING_POSES`: the pose held during
         the still period that :meth:`calibrate` sees. Default ``"paper"`` (upper arm
@@ -109,6 +125,9 @@ class UpperLimb(BodyModel):
     alignment_:
         segment name -> (4,) mount quaternion ``q_mount`` (sensor frame→segment
         frame, ``q_sensor = q_seg ⊗ q_mount``), set by :meth:`calibrate`.
+    segment_lengths_:
+        segment name -> length in use, metres: the parameter if given, else the
+        recording's (after :meth:`adopt_recording`), else the default.
     """
 
     segments = SEGMENTS
@@ -118,15 +137,17 @@ class UpperLimb(BodyModel):
 
     def __init__(
         self,
-        upper_arm_length: float = 0.30,
-        forearm_length: float = 0.25,
+        upper_arm_length: float | None = None,
+        forearm_length: float | None = None,
         starting_pose: str = "paper",
         limit_displacement: bool = False,
         max_step_angle_deg: float = 10.0,
         reference_rate: float = 25.0,
     ):
-        check_positive("upper_arm_length", upper_arm_length)
-        check_positive("forearm_length", forearm_length)
+        for name, value in (("upper_arm_length", upper_arm_length),
+                            ("forearm_length", forearm_length)):
+            if value is not None:
+                check_positive(name, value)
         if starting_pose not in STARTING_POSES:
             known = ", ".join(repr(k) for k in STARTING_POSES)
             raise ParameterError(f"starting_pose must be one of {known}, got {starting_pose!r}")
@@ -146,6 +167,50 @@ class UpperLimb(BodyModel):
         self.max_step_angle_deg = max_step_angle_deg
         self.reference_rate = reference_rate
 
+    # -- segment lengths ----------------------------------------------------------
+
+    def _explicit_lengths(self) -> dict[str, float | None]:
+        return {"upper_arm": self.upper_arm_length, "forearm": self.forearm_length}
+
+    @property
+    def segment_lengths_(self) -> dict[str, float]:
+        """segment name -> length in use, metres (see the class docstring)."""
+        adopted = getattr(self, "_adopted_lengths", {})
+        return {
+            s: float(v) if v is not None else adopted.get(s, DEFAULT_LENGTHS[s])
+            for s, v in self._explicit_lengths().items()
+        }
+
+    def adopt_recording(self, recording: Recording) -> None:
+        """Use the recording's measured segment lengths where no length parameter is set.
+
+        Reads ``recording.meta["segment_lengths"]`` (``{"upper_arm": m, "forearm":
+        m}``, either may be missing); a recording without it resets the unset
+        lengths to the defaults (0.30, 0.25 m). Explicit parameters always win.
+
+        Raises
+        ------
+        InputDataError
+            If a needed entry is not a positive finite number of metres.
+        """
+        table = recording.meta.get("segment_lengths")
+        adopted: dict[str, float] = {}
+        if table is not None:
+            where = f"recording {recording.name!r}: meta['segment_lengths']"
+            if not isinstance(table, Mapping):
+                raise InputDataError(f"{where} must be a table segment -> metres, got {table!r}")
+            for seg, explicit in self._explicit_lengths().items():
+                if explicit is not None or seg not in table:
+                    continue
+                value = table[seg]
+                number = isinstance(value, (int, float)) and not isinstance(value, bool)
+                if not (number and math.isfinite(value) and value > 0):
+                    raise InputDataError(
+                        f"{where}[{seg!r}] must be a positive number of metres, got {value!r}"
+                    )
+                adopted[seg] = float(value)
+        self._adopted_lengths = adopted
+
     # -- helpers ------------------------------------------------------------------
 
     def step_angle(self, rate: float) -> float:
@@ -157,7 +222,8 @@ class UpperLimb(BodyModel):
     def step_bounds(self, rate: float) -> tuple[float, float]:
         """Chord bounds ``(2 sin(θ/2) L_upper, 2 sin(θ/2) L_fore)``, metres per sample."""
         chord = 2.0 * math.sin(0.5 * self.step_angle(rate))
-        return chord * float(self.upper_arm_length), chord * float(self.forearm_length)
+        lengths = self.segment_lengths_
+        return chord * lengths["upper_arm"], chord * lengths["forearm"]
 
     def starting_orientations(self) -> dict[str, FloatArray]:
         """segment name -> (4,) segment→world orientation in the declared starting pose.
@@ -256,8 +322,9 @@ class UpperLimb(BodyModel):
         if len(set(n.values())) != 1:
             raise InputDataError(f"sensor_orientations have different sample counts {n}")
         q_seg = self._segments_from_sensors(q_sensor)
+        lengths = self.segment_lengths_
         elbow, wrist = forward_kinematics(
-            q_seg["upper_arm"], q_seg["forearm"], self.upper_arm_length, self.forearm_length
+            q_seg["upper_arm"], q_seg["forearm"], lengths["upper_arm"], lengths["forearm"]
         )
         if self.limit_displacement and elbow.shape[0] > 1:
             bound_e, bound_f = self.step_bounds(rate)
@@ -295,8 +362,9 @@ class UpperLimb(BodyModel):
             for s in self.segments
         }
         q_seg = self._segments_from_sensors(q_sensor)
+        lengths = self.segment_lengths_
         elbow, wrist = forward_kinematics(
-            q_seg["upper_arm"], q_seg["forearm"], self.upper_arm_length, self.forearm_length
+            q_seg["upper_arm"], q_seg["forearm"], lengths["upper_arm"], lengths["forearm"]
         )
         e: _Vec = (float(elbow[0]), float(elbow[1]), float(elbow[2]))
         w: _Vec = (float(wrist[0]), float(wrist[1]), float(wrist[2]))

@@ -116,12 +116,31 @@ def arm_orientations(
 class Motion(ABC):
     """Base class of arm motions.
 
+    Besides the segment orientations (:meth:`orientations`), a motion says where the
+    shoulder is (:meth:`shoulder_position`). By default it stays at the world
+    origin; ``shoulder_motion_m > 0`` adds a slow, smooth translation standing in
+    for trunk sway (the paper's subjects "attempted to keep their shoulder still,
+    although the shoulder joint experienced minor displacement", Sec. III-C):
+
+    ``p_s(t) = s(t) · (A sin(2π τ / T_s), 0, (A / 2) sin(4π τ / T_s))``
+
+    forward–back with amplitude ``A`` and up–down with half of it at twice the
+    frequency (the figure-of-eight of a shoulder carried by a trunk that leans and
+    straightens), blended in with the same ramp ``s`` as the movement, so the
+    shoulder is still during the still period. After the ramp the acceleration is
+    at most ``A ω²`` forward–back and ``2 A ω²`` up–down (``ω = 2π / T_s``): 0.16 m/s²
+    vertically for A = 5 cm, T_s = 5 s.
+
     Attributes
     ----------
     static_duration:
         Still period at the start, in the starting pose, s.
     ramp_duration:
         Duration of the smooth blend from stillness into the movement, s.
+    shoulder_motion_m:
+        Amplitude ``A`` of the shoulder's forward–back sway, metres (0 = fixed shoulder).
+    shoulder_period:
+        Period ``T_s`` of the sway, s.
     """
 
     #: Name under which the motion is registered in :data:`MOTIONS`.
@@ -129,10 +148,32 @@ class Motion(ABC):
 
     static_duration: float = 2.0
     ramp_duration: float = 1.0
+    shoulder_motion_m: float = 0.0
+    shoulder_period: float = 5.0
 
     def __post_init__(self) -> None:
         check_positive("static_duration", self.static_duration, allow_zero=True)
         check_positive("ramp_duration", self.ramp_duration)
+        check_positive("shoulder_motion_m", self.shoulder_motion_m, allow_zero=True)
+        check_positive("shoulder_period", self.shoulder_period)
+
+    def shoulder_position(self, t: ArrayLike) -> FloatArray:
+        """(N, 3) shoulder position at times ``t`` (s), metres, world frame (ENU);
+        zero throughout unless ``shoulder_motion_m > 0`` (see the class docstring)."""
+        tt = _times(t)
+        out = np.zeros((tt.shape[0], 3))
+        if self.shoulder_motion_m == 0.0:
+            return out
+        phase = 2.0 * math.pi * self.motion_time(tt) / self.shoulder_period
+        amp = self.blend(tt) * self.shoulder_motion_m
+        out[:, 0] = amp * np.sin(phase)
+        out[:, 2] = 0.5 * amp * np.sin(2.0 * phase)
+        return out
+
+    def designed_wrist(self, t: ArrayLike) -> FloatArray | None:
+        """(N, 3) designed wrist point at ``t`` (world frame, metres) for motions that
+        drive the wrist along a designed path (:mod:`.paths`); ``None`` otherwise."""
+        return None
 
     def motion_time(self, t: ArrayLike) -> FloatArray:
         """``τ = t − static_duration``, s."""

@@ -3,16 +3,23 @@ on a desk, the arm posture from inverse kinematics.
 
 Set-up (right arm, shoulder at the origin, subject facing +x, ENU):
 
-* **Desk.** The desk surface is 0.75 m above the floor (the paper's desk). The
-  seated subject's shoulder (acromion) is taken ``shoulder_above_desk`` = 0.30 m
-  above it, i.e. about 1.05 m above the floor: a seat about 0.45 m high plus a
-  sitting shoulder height of about 0.6 m, rounded. This is an assumption (the
-  paper gives no shoulder height); it also puts the desk near seated elbow
-  height, the usual ergonomic recommendation, so that with the default 0.30 m upper
-  arm the starting pose (forearm horizontal, wrist at ``(L_f, 0, −L_u)``) rests the
+* **Desk.** The desk surface is ``desk_height`` = 0.75 m above the floor (the
+  paper's desk, Sec. III-C). The seated subject's shoulder (acromion) is
+  ``shoulder_height`` = 1.05 m above the floor, so ``shoulder_above_desk`` =
+  0.30 m. The 1.05 m is an assumption (the paper gives no shoulder height): a
+  seat at about popliteal height, 0.40–0.45 m, plus a sitting shoulder height of
+  about 0.56–0.60 m (adult 50th percentiles, women–men, as tabulated in S.
+  Pheasant & C. M. Haslegrave, *Bodyspace*, 3rd ed., CRC Press 2006; quoted from
+  memory, rounded). It also puts the desk near seated elbow height, the usual
+  ergonomic recommendation, so that with the default 0.30 m upper arm the
+  starting pose (forearm horizontal, wrist at ``(L_f, 0, −L_u)``) rests the
   forearm on the desk. The wrist centre moves in the horizontal plane
   ``z = −shoulder_above_desk`` (the designed path is drawn on the desk; the
   thickness of the wrist is ignored).
+* **Moving shoulder** (``shoulder_motion_m > 0``, :class:`~.motion.Motion`): the
+  path stays on the desk and the inverse kinematics is solved for the wrist target
+  relative to the displaced shoulder, so the hand keeps to the path while the trunk
+  sways.
 * **Path centre** ``(center_forward, center_lateral)`` = (0.27, 0) m in front of
   the shoulder, within reach of the default arm (0.30 + 0.25 m): the circle's
   farthest point is 0.47 m from the shoulder. Shorter arms need a nearer centre;
@@ -61,6 +68,8 @@ from .motion import _Q_FORE0, _Q_UPPER0, FloatArray, Motion, register_motion
 
 #: Desk surface above the floor, metres (the paper's Task 1).
 DESK_HEIGHT = 0.75
+#: Seated shoulder (acromion) height above the floor, metres (see the module docstring).
+SEATED_SHOULDER_HEIGHT = 1.05
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -76,8 +85,11 @@ class PathMotion(Motion):
         Time per lap, s.
     upper_arm_length, forearm_length:
         Segment lengths, metres (for the inverse kinematics).
-    shoulder_above_desk:
-        Height of the shoulder above the desk surface (the path plane), metres.
+    desk_height:
+        Desk surface above the floor, metres.
+    shoulder_height:
+        Seated shoulder (acromion) height above the floor, metres; the path plane
+        is ``shoulder_height − desk_height`` below the shoulder.
     center_forward, center_lateral:
         Path centre in front of (+x) and to the left of (+y) the shoulder, metres.
     swivel_deg:
@@ -88,7 +100,8 @@ class PathMotion(Motion):
     period: float = 6.0
     upper_arm_length: float = 0.30
     forearm_length: float = 0.25
-    shoulder_above_desk: float = 0.30
+    desk_height: float = DESK_HEIGHT
+    shoulder_height: float = SEATED_SHOULDER_HEIGHT
     center_forward: float = 0.27
     center_lateral: float = 0.0
     swivel_deg: float = 20.0
@@ -98,15 +111,24 @@ class PathMotion(Motion):
         check_positive("period", self.period)
         check_positive("upper_arm_length", self.upper_arm_length)
         check_positive("forearm_length", self.forearm_length)
-        check_number("shoulder_above_desk", self.shoulder_above_desk)
+        check_positive("desk_height", self.desk_height, allow_zero=True)
+        check_positive("shoulder_height", self.shoulder_height)
         check_number("center_forward", self.center_forward)
         check_number("center_lateral", self.center_lateral)
         check_number("swivel_deg", self.swivel_deg)
 
+    @property
+    def shoulder_above_desk(self) -> float:
+        """Height of the shoulder above the desk surface (the path plane), metres."""
+        return self.shoulder_height - self.desk_height
+
     def _check_reachable(self) -> None:
         """Raise ParameterError if any point of the transition or the path is out of reach."""
         t = self.static_duration + np.linspace(0.0, self.ramp_duration + self.period, 2001)
-        target = self.wrist_target(t)
+        if self.shoulder_motion_m > 0:  # the sway and the lap need not share a period
+            t = np.concatenate([t, self.static_duration + np.linspace(
+                0.0, self.ramp_duration + self.shoulder_period, 2001)])
+        target = self.wrist_target(t) - self.shoulder_position(t)
         d = np.linalg.norm(target, axis=1)
         reach = self.upper_arm_length + self.forearm_length
         inner = abs(self.upper_arm_length - self.forearm_length)
@@ -117,7 +139,8 @@ class PathMotion(Motion):
                 f"({inner:.3g}–{reach:.3g} m for upper_arm_length {self.upper_arm_length!r} m "
                 f"and forearm_length {self.forearm_length!r} m): a target lies {worst:.3g} m "
                 f"from the shoulder; move the path centre (center_forward "
-                f"{self.center_forward!r} m, shoulder_above_desk {self.shoulder_above_desk!r} m)"
+                f"{self.center_forward!r} m) or the desk (shoulder "
+                f"{self.shoulder_above_desk:.3g} m above it)"
             )
 
     @property
@@ -163,10 +186,17 @@ class PathMotion(Motion):
         s = self.blend(t)[:, None]
         return (1.0 - s) * self.start_wrist + s * self.path_position(t)
 
+    def designed_wrist(self, t: ArrayLike) -> FloatArray:
+        """(N, 3) designed wrist point at ``t``, metres, world frame: the starting wrist
+        during the still period, the approach of :meth:`wrist_target` over the ramp,
+        then the path point (:meth:`path_position`). The simulated wrist follows it
+        exactly (inverse kinematics); the ground truth carries it as ``"wrist_path"``."""
+        return self.wrist_target(t)
+
     def orientations(self, t: ArrayLike) -> tuple[FloatArray, FloatArray]:
         s = self.blend(t)
         sol = inverse_kinematics(
-            self.wrist_target(t),
+            self.wrist_target(t) - self.shoulder_position(t),
             self.upper_arm_length,
             self.forearm_length,
             swivel=s * math.radians(self.swivel_deg),

@@ -33,7 +33,7 @@ from __future__ import annotations
 import inspect
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Any
 
@@ -75,6 +75,13 @@ def _axes(name: str, value: Any) -> Axes:
     if arr.shape != (3,):
         raise ParameterError(f"{name} must be a number or 3 numbers (x, y, z), got {value!r}")
     return (float(arr[0]), float(arr[1]), float(arr[2]))
+
+
+def _noise_factor(factor: Any) -> float:
+    number = isinstance(factor, (int, float, np.integer, np.floating)) and not isinstance(factor, bool)
+    if not (number and math.isfinite(factor) and factor >= 0):
+        raise ParameterError(f"noise_scale must be a finite number >= 0, got {factor!r}")
+    return float(factor)
 
 
 @dataclass(frozen=True)
@@ -153,6 +160,17 @@ class ChannelErrors:
     def is_ideal(self) -> bool:
         """True if :meth:`apply` returns its input unchanged."""
         return self == ChannelErrors()
+
+    def with_noise_scale(self, factor: float) -> ChannelErrors:
+        """A copy with both white-noise terms (``noise_density`` and ``noise_std``)
+        multiplied by ``factor`` (≥ 0), so the per-sample noise std scales by
+        ``factor``; every other term is kept."""
+        f = _noise_factor(factor)
+        return replace(
+            self,
+            noise_density=tuple(f * v for v in self.noise_density),  # type: ignore[union-attr]
+            noise_std=tuple(f * v for v in self.noise_std),  # type: ignore[union-attr]
+        )
 
     def noise_sigma(self, rate: float) -> FloatArray:
         """(3,) per-sample white-noise std at ``rate`` Hz, unit."""
@@ -248,6 +266,22 @@ class SensorModel:
     @property
     def is_ideal(self) -> bool:
         return self.gyr.is_ideal and self.acc.is_ideal and self.mag.is_ideal
+
+    def with_noise_scale(self, factor: float) -> SensorModel:
+        """A copy with the white noise of every channel scaled by ``factor`` (≥ 0; 0 =
+        no white noise), see :meth:`ChannelErrors.with_noise_scale`. With the same
+        generator the noise realisation is the same draw, scaled, and every other
+        error term is unchanged (each term has its own child generator)."""
+        f = _noise_factor(factor)
+        if f == 1.0:
+            return self
+        return replace(
+            self,
+            gyr=self.gyr.with_noise_scale(f),
+            acc=self.acc.with_noise_scale(f),
+            mag=self.mag.with_noise_scale(f),
+            description=f"{self.description}\n\nWhite noise scaled by {f:g}.".lstrip(),
+        )
 
     def apply(
         self,

@@ -1,12 +1,24 @@
 """From arm motion and sensor mounting to IMU signals and ground truth.
 
-Geometry (frames of :mod:`fusionlab.kinematics.arm`): the shoulder is fixed at the
-world origin, the elbow at ``R_u [L_u, 0, 0]``, the wrist at
-``elbow + R_f [L_f, 0, 0]``. A sensor sits on a segment at ``p_s`` (segment frame,
-metres; ``p_s[0]`` is the distance from the proximal joint) with a fixed
-sensor→segment rotation ``q_mount``, so its world orientation is
-``q_sensor = q_seg ⊗ q_mount`` and its position ``joint + R_seg p_s`` (shoulder for
-the upper arm, elbow for the forearm).
+Geometry (frames of :mod:`fusionlab.kinematics.arm`): the shoulder is at
+``p_sh(t)`` — the world origin, unless the motion moves it
+(:meth:`~.motion.Motion.shoulder_position`) — the elbow at
+``p_sh + R_u [L_u, 0, 0]``, the wrist at ``elbow + R_f [L_f, 0, 0]``. A sensor sits
+on a segment at ``p_s`` (segment frame, metres; ``p_s[0]`` is the distance from the
+proximal joint) with a fixed sensor→segment rotation ``q_mount``, so its world
+orientation is ``q_sensor = q_seg ⊗ q_mount`` and its position
+``joint + R_seg p_s`` (shoulder for the upper arm, elbow for the forearm).
+
+Imperfect starting pose (``start_pose_error``): the subject holds each segment
+rotated by a constant world rotation ``E_seg`` (rotation vector ``e_seg`` about the
+segment's proximal joint) away from the declared starting pose during the still
+period, and lets the error go while the movement ramps in:
+``q_seg(t) = exp((1 − s(t)) e_seg) ⊗ q_seg,designed(t)``, ``s`` the motion's ramp
+blend (0 while still, 1 once moving). A body model that calibrates the mount from
+the *declared* pose then finds ``conj(q0) ⊗ E ⊗ q0 ⊗ q_mount`` instead of
+``q_mount`` — off by exactly ``|e_seg|`` — and keeps that error for the whole trial.
+The two segments are rotated independently, so in the held pose the elbow need not
+be a pure hinge.
 
 Signals, in the sensor frame:
 
@@ -16,7 +28,8 @@ Signals, in the sensor frame:
   ``α × r`` and centripetal ``ω × (ω × r)``, and the elbow's own acceleration for the
   forearm). It is computed by the fourth-order central difference
   ``(−p(t+2h) + 16 p(t+h) − 30 p(t) + 16 p(t−h) − p(t−2h)) / (12 h²)`` of the
-  analytic position with ``h = 0.5 ms``. The motions are C^∞ in time (their ramp
+  analytic position with ``h = 0.5 ms``; it includes the shoulder's own
+  acceleration when the shoulder moves. The motions are C^∞ in time (their ramp
   included), so the truncation error is ``h⁴/90 · |p⁽⁶⁾|`` and the rounding error
   about ``ε |p| / h²``. Measured: about 1e-8 m/s² worst case for the paper's
   sinusoid (T = 1 s, A = 60°; the largest errors sit near the end of the ramp, and
@@ -38,8 +51,12 @@ Signals, in the sensor frame:
   into the sensor frame.
 
 Ground truth: sensor orientations (per sensor name), segment orientations
-(``upper_arm``, ``forearm``) and joint positions (``shoulder`` at the origin,
-``elbow``, ``wrist`` from :func:`~fusionlab.kinematics.arm.forward_kinematics`).
+(``upper_arm``, ``forearm``) and joint positions (``shoulder``, at the origin unless
+it moves, ``elbow``, ``wrist`` from
+:func:`~fusionlab.kinematics.arm.forward_kinematics`), plus, for the path motions,
+``"wrist_path"``: the designed wrist point at each sample
+(:meth:`~.motion.Motion.designed_wrist`). It is not a joint of any body model; the
+joint metrics only score the body model's joints.
 """
 
 from __future__ import annotations
@@ -224,6 +241,7 @@ def simulate_ideal(
     field_ut: float = 49.0,
     dip_deg: float = 64.0,
     gyro_sampling: str = "interval",
+    start_pose_error: Mapping[str, ArrayLike] | None = None,
     name: str = "synthetic",
     meta: Mapping[str, Any] | None = None,
 ) -> Recording:
@@ -247,6 +265,10 @@ def simulate_ideal(
     gyro_sampling:
         ``"interval"`` (mean rate over the interval ending at each sample) or
         ``"instantaneous"``.
+    start_pose_error:
+        segment name -> (3,) rotation vector ``e_seg`` (world frame, rad) by which
+        the subject holds that segment away from the declared starting pose during
+        the still period (see the module docstring); ``None`` = held exactly.
     name, meta:
         Recording name and provenance.
 
@@ -270,12 +292,18 @@ def simulate_ideal(
     h = FD_STEP
     # all evaluation times in one call: stencil offsets, then the previous sample
     offsets = np.array([-2 * h, -h, 0.0, h, 2 * h, -dt])
-    q_u_all, q_f_all = motion.orientations((t[None, :] + offsets[:, None]).ravel())
+    times = (t[None, :] + offsets[:, None]).ravel()
+    q_u_all, q_f_all = motion.orientations(times)
+    if start_pose_error:
+        q_u_all, q_f_all = _held_pose_error(motion, times, q_u_all, q_f_all, start_pose_error)
     q_u_all = q_u_all.reshape(len(offsets), n, 4)
     q_f_all = q_f_all.reshape(len(offsets), n, 4)
+    shoulder_all = motion.shoulder_position(times).reshape(len(offsets), n, 3)
     seg_q = {"upper_arm": q_u_all, "forearm": q_f_all}
-    elbow_all, wrist_all = forward_kinematics(q_u_all, q_f_all, upper_arm_length, forearm_length)
-    joint_of = {"upper_arm": np.zeros_like(elbow_all), "forearm": elbow_all}
+    elbow_all, wrist_all = forward_kinematics(
+        q_u_all, q_f_all, upper_arm_length, forearm_length, shoulder=shoulder_all
+    )
+    joint_of = {"upper_arm": shoulder_all, "forearm": elbow_all}
     field_w = earth_field(field_ut, dip_deg)
     lift = np.array([0.0, 0.0, GRAVITY])  # a − g with g = [0, 0, −9.81]
 
@@ -301,17 +329,17 @@ def simulate_ideal(
         sensors[sname] = ImuData(t, gyr, acc, mag, mount.placement)
         sensor_truth[sname] = quat.canonical(q_now)
 
+    joints = {"shoulder": shoulder_all[2], "elbow": elbow_all[2], "wrist": wrist_all[2]}
+    designed = motion.designed_wrist(t)
+    if designed is not None:
+        joints["wrist_path"] = designed
     truth = GroundTruth(
         sensor_orientations=sensor_truth,
         segment_orientations={
             "upper_arm": quat.canonical(q_u_all[2]),
             "forearm": quat.canonical(q_f_all[2]),
         },
-        joint_positions={
-            "shoulder": np.zeros((n, 3)),
-            "elbow": elbow_all[2],
-            "wrist": wrist_all[2],
-        },
+        joint_positions=joints,
     )
     static_samples = min(int(round(motion.static_duration * rate)), n)
     return Recording(
@@ -322,6 +350,27 @@ def simulate_ideal(
         truth=truth,
         meta=dict(meta or {}),
     )
+
+
+def _held_pose_error(
+    motion: Motion,
+    times: FloatArray,
+    q_u: FloatArray,
+    q_f: FloatArray,
+    errors: Mapping[str, ArrayLike],
+) -> tuple[FloatArray, FloatArray]:
+    """Segment orientations with the held starting-pose error faded out by the ramp."""
+    for seg in errors:
+        if seg not in SEGMENTS:
+            raise ParameterError(
+                f"start_pose_error: unknown segment {seg!r}, expected one of {list(SEGMENTS)}"
+            )
+    fade = 1.0 - motion.blend(times)
+    out = {"upper_arm": q_u, "forearm": q_f}
+    for seg, rv in errors.items():
+        e = np.asarray(vector3(f"start_pose_error[{seg!r}]", rv))
+        out[seg] = quat.multiply(quat.from_rotvec(fade[:, None] * e), out[seg])
+    return out["upper_arm"], out["forearm"]
 
 
 def apply_sensor_model(
@@ -367,6 +416,7 @@ def simulate_arm(
     field_ut: float = 49.0,
     dip_deg: float = 64.0,
     gyro_sampling: str = "interval",
+    start_pose_error: Mapping[str, ArrayLike] | None = None,
     name: str = "synthetic",
     meta: Mapping[str, Any] | None = None,
 ) -> Recording:
@@ -384,6 +434,7 @@ def simulate_arm(
         field_ut=field_ut,
         dip_deg=dip_deg,
         gyro_sampling=gyro_sampling,
+        start_pose_error=start_pose_error,
         name=name,
         meta=meta,
     )

@@ -13,7 +13,7 @@ from ...errors import ParameterError
 from ...recording import Recording
 from ..base import Source
 from .motion import MOTIONS, Motion, make_motion
-from .sensor_model import PRESETS
+from .sensor_model import PRESETS, SensorModel, get_preset
 from .simulator import (
     FOREARM_DESCRIPTION,
     FOREARM_ROTATION_DEG,
@@ -26,22 +26,55 @@ from .simulator import (
     validate_simulation,
     vector3,
 )
+from .subjects import Subject, get_subject
 
 Vec3 = tuple[float, float, float]
+
+#: Segment lengths used when neither the lengths nor ``subjects`` are given, metres.
+DEFAULT_UPPER_ARM_LENGTH = 0.30
+DEFAULT_FOREARM_LENGTH = 0.25
+# Last entropy word of the random stream of the held starting-pose errors (non-zero,
+# so it can never coincide with a sensor-error stream's entropy).
+_POSE_STREAM = 0x504F5345
+
+# source parameter -> (motion field(s), motions that take it); the desk-path geometry
+_PATH_PARAMS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "desk_height": (("desk_height",), ("circle", "rectangle")),
+    "shoulder_height": (("shoulder_height",), ("circle", "rectangle")),
+    "path_center": (("center_forward", "center_lateral"), ("circle", "rectangle")),
+    "swivel_deg": (("swivel_deg",), ("circle", "rectangle")),
+    "circle_radius": (("radius",), ("circle",)),
+    "rectangle_size": (("width", "depth"), ("rectangle",)),
+    "corner_radius": (("corner_radius",), ("rectangle",)),
+}
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 class SyntheticArmSource(Source):
     """Physics-based simulation of two IMUs on a two-segment arm (right arm, shoulder
-    fixed at the origin, frames and starting pose of :mod:`fusionlab.kinematics.arm`).
+    at the origin unless it sways, frames and starting pose of
+    :mod:`fusionlab.kinematics.arm`).
 
     Each recording has the sensors ``"upper_arm"`` and ``"forearm"`` (gyroscope
     rad/s, accelerometer m/s² specific force, magnetometer µT, sensor frames), a
     still period of ``static_duration`` seconds in the starting pose, and ground
-    truth (sensor and segment orientations, shoulder/elbow/wrist positions). The
-    motion is deterministic; each seed draws a new realisation of the sensor errors,
-    and the same seed gives bit-identical data. Physics and gyro sampling:
-    :mod:`fusionlab.sources.synthetic.simulator`; error model and presets:
-    :mod:`fusionlab.sources.synthetic.sensor_model`.
+    truth (sensor and segment orientations, shoulder/elbow/wrist positions, and the
+    designed wrist path ``"wrist_path"`` for the desk paths). The motion is
+    deterministic; each seed draws a new realisation of the sensor errors (and of
+    the held starting-pose error, if any), and the same seed gives bit-identical
+    data. Physics and gyro sampling: :mod:`fusionlab.sources.synthetic.simulator`;
+    error model and presets: :mod:`fusionlab.sources.synthetic.sensor_model`;
+    subjects: :mod:`fusionlab.sources.synthetic.subjects`.
+
+    The recording carries the segment lengths *as an experimenter measured them* in
+    ``meta["segment_lengths"]`` (``{"upper_arm": L_u, "forearm": L_f}``, metres): the
+    simulated lengths times ``1 + length_measurement_error``. The ``upper-limb``
+    body model uses them when the scenario does not set its lengths
+    (:meth:`fusionlab.kinematics.upper_limb.UpperLimb.adopt_recording`). The true
+    lengths are in ``meta["true_segment_lengths"]``.
 
     Parameters
     ----------
@@ -53,7 +86,7 @@ class SyntheticArmSource(Source):
         about world y); the daily activities ``"reach"``, ``"hand_to_mouth"``,
         ``"drink"`` (:mod:`.activities`); the desk paths ``"circle"`` and
         ``"rectangle"`` (:mod:`.paths`, wrist on the path by inverse kinematics
-        with this source's segment lengths).
+        with the simulated segment lengths).
     period:
         Motion period T, s; ``None`` = the motion's default (sinusoid 1, elevation
         4, flexion_extension 2, constant_rate 4 s per revolution, reach and
@@ -74,7 +107,9 @@ class SyntheticArmSource(Source):
     sensor_model:
         Error-model preset: ``"mtx"`` (Xsens MTx data sheet) or ``"ideal"`` (none).
     upper_arm_length, forearm_length:
-        Shoulder–elbow and elbow–wrist-centre lengths, metres.
+        Simulated shoulder–elbow and elbow–wrist-centre lengths, metres; ``None`` =
+        0.30 and 0.25 m, or the subject's when ``subjects`` is set (giving both
+        ``subjects`` and a length is an error).
     upper_arm_sensor_position:
         Upper-arm sensor in the upper-arm frame, metres; ``None`` = lateral surface
         halfway down, ``(upper_arm_length / 2, -0.045, 0)``.
@@ -96,6 +131,60 @@ class SyntheticArmSource(Source):
         ``"interval"``: mean body rate over the interval ending at each sample (exact
         strapdown integration reproduces the truth); ``"instantaneous"``: rate at the
         sample time.
+    noise_scale:
+        Factor (≥ 0) on the white-noise terms (``noise_density`` and ``noise_std``)
+        of every channel of the preset: 0 = no white noise, 2 = twice the per-sample
+        noise std; every other error term (biases, bias walk, misalignment, range,
+        quantisation) is kept, with the same realisation for the same seed.
+    subjects:
+        Names of built-in simulated subjects (:data:`.subjects.SUBJECTS`, ``"S1"``
+        1.55 m … ``"S8"`` 1.90 m, segment lengths after Winter's proportions), or
+        ``None`` for one arm of ``upper_arm_length`` / ``forearm_length``. With
+        subjects the source yields every seed for each subject in turn:
+        ``count = len(seeds) · len(subjects)``, recordings named
+        ``f"{motion}/{subject}/rep{i:02d}"`` with ``meta["subject"]``; the subject's
+        sensor errors come from the seed and the subject together, so two subjects
+        never share a noise realisation.
+    length_measurement_error:
+        Relative error of the measured segment lengths that go into
+        ``meta["segment_lengths"]``: one number for both segments or
+        ``(upper arm, forearm)``; measured = true · (1 + error). 0.05 = measured
+        5 % too long. Must be > −1.
+    start_pose_error_deg:
+        Sensor-to-segment misalignment through an imperfectly held starting pose,
+        degrees in [0, 180): in every repetition each segment is held rotated by
+        this angle about its own random axis (uniform on the sphere, drawn from the
+        seed) away from the declared starting pose during the still period, and the
+        error goes while the movement ramps in (:mod:`.simulator`). A body model that
+        calibrates its mounts from the declared pose is then off by exactly this
+        angle per segment for the whole trial. (A constant mount rotation alone
+        would be calibrated away exactly, so it is not a misalignment for the
+        body model; sensor slip on soft tissue is not modelled.)
+    shoulder_motion_m:
+        Amplitude of a slow shoulder sway, metres (0 = fixed shoulder): forward–back
+        with this amplitude, up–down with half of it at twice the frequency
+        (:class:`~.motion.Motion`). Both accelerometers feel the shoulder's
+        acceleration and the true joints (``"shoulder"`` included) move with it;
+        the desk paths stay on the desk.
+    shoulder_period:
+        Period of the shoulder sway, s.
+    desk_height, shoulder_height:
+        Desk paths only: desk surface and seated shoulder (acromion) above the floor,
+        metres; ``None`` = 0.75 and 1.05 (the path plane 0.30 m below the shoulder,
+        :mod:`.paths`).
+    path_center:
+        Desk paths only: path centre (forward, lateral-left) of the shoulder, metres;
+        ``None`` = (0.27, 0).
+    swivel_deg:
+        Desk paths only: swivel angle of the elbow in the inverse kinematics,
+        degrees from the lowest elbow position, positive outward; ``None`` = 20.
+    circle_radius:
+        ``"circle"`` only: radius, metres; ``None`` = 0.1 (the paper's).
+    rectangle_size:
+        ``"rectangle"`` only: (width along the desk edge, depth away from the
+        subject), metres; ``None`` = (0.2, 0.14) (the paper's).
+    corner_radius:
+        ``"rectangle"`` only: radius of the rounded corners, metres; ``None`` = 0.02.
     """
 
     stochastic: ClassVar[bool] = True
@@ -110,8 +199,8 @@ class SyntheticArmSource(Source):
         ramp_duration: float = 1.0,
         rate: float = 25.0,
         sensor_model: str = "mtx",
-        upper_arm_length: float = 0.30,
-        forearm_length: float = 0.25,
+        upper_arm_length: float | None = None,
+        forearm_length: float | None = None,
         upper_arm_sensor_position: Vec3 | None = None,
         forearm_sensor_position: Vec3 | None = None,
         upper_arm_sensor_rotation_deg: Vec3 = UPPER_ARM_ROTATION_DEG,
@@ -119,6 +208,19 @@ class SyntheticArmSource(Source):
         field_ut: float = 49.0,
         dip_deg: float = 64.0,
         gyro_sampling: str = "interval",
+        noise_scale: float = 1.0,
+        subjects: tuple[str, ...] | None = None,
+        length_measurement_error: float | tuple[float, float] = 0.0,
+        start_pose_error_deg: float = 0.0,
+        shoulder_motion_m: float = 0.0,
+        shoulder_period: float = 5.0,
+        desk_height: float | None = None,
+        shoulder_height: float | None = None,
+        path_center: tuple[float, float] | None = None,
+        swivel_deg: float | None = None,
+        circle_radius: float | None = None,
+        rectangle_size: tuple[float, float] | None = None,
+        corner_radius: float | None = None,
     ) -> None:
         self.motion = motion
         self.period = period
@@ -137,7 +239,22 @@ class SyntheticArmSource(Source):
         self.field_ut = field_ut
         self.dip_deg = dip_deg
         self.gyro_sampling = gyro_sampling
+        self.noise_scale = noise_scale
+        self.subjects = subjects
+        self.length_measurement_error = length_measurement_error
+        self.start_pose_error_deg = start_pose_error_deg
+        self.shoulder_motion_m = shoulder_motion_m
+        self.shoulder_period = shoulder_period
+        self.desk_height = desk_height
+        self.shoulder_height = shoulder_height
+        self.path_center = path_center
+        self.swivel_deg = swivel_deg
+        self.circle_radius = circle_radius
+        self.rectangle_size = rectangle_size
+        self.corner_radius = corner_radius
         self._validate()
+
+    # -- validation -------------------------------------------------------------------
 
     def _validate(self) -> None:
         for name in (
@@ -145,19 +262,19 @@ class SyntheticArmSource(Source):
             "static_duration",
             "ramp_duration",
             "rate",
-            "upper_arm_length",
-            "forearm_length",
             "field_ut",
             "dip_deg",
+            "noise_scale",
+            "start_pose_error_deg",
+            "shoulder_motion_m",
+            "shoulder_period",
         ):
             value = getattr(self, name)
-            number = isinstance(value, (int, float)) and not isinstance(value, bool)
-            if not (number and math.isfinite(value)):
+            if not (_is_number(value) and math.isfinite(value)):
                 raise ParameterError(f"{name} must be a finite number, got {value!r}")
-        for name in ("period", "amplitude_deg"):
+        for name in ("period", "amplitude_deg", "upper_arm_length", "forearm_length"):
             value = getattr(self, name)
-            number = isinstance(value, (int, float)) and not isinstance(value, bool)
-            if value is not None and not number:
+            if value is not None and not _is_number(value):
                 raise ParameterError(f"{name} must be a number, got {value!r}")
         if not isinstance(self.motion, str) or self.motion not in MOTIONS:
             raise ParameterError(f"motion must be one of {sorted(MOTIONS)}, got {self.motion!r}")
@@ -165,15 +282,33 @@ class SyntheticArmSource(Source):
             raise ParameterError(
                 f"sensor_model must be one of {sorted(PRESETS)}, got {self.sensor_model!r}"
             )
-        validate_simulation(
-            self.rate,
-            self.duration,
-            self.upper_arm_length,
-            self.forearm_length,
-            self.field_ut,
-            self.dip_deg,
-            self.gyro_sampling,
-        )
+        if self.noise_scale < 0:
+            raise ParameterError(f"noise_scale must be >= 0, got {self.noise_scale!r}")
+        if not 0.0 <= self.start_pose_error_deg < 180.0:
+            raise ParameterError(
+                f"start_pose_error_deg must be in [0, 180) degrees, got {self.start_pose_error_deg!r}"
+            )
+        if self.shoulder_motion_m < 0:
+            raise ParameterError(
+                f"shoulder_motion_m must be >= 0 metres, got {self.shoulder_motion_m!r}"
+            )
+        if self.shoulder_period <= 0:
+            raise ParameterError(f"shoulder_period must be > 0 s, got {self.shoulder_period!r}")
+        self._length_errors()
+        subjects = self._subjects()
+        if self.subjects is not None:
+            for name in ("upper_arm_length", "forearm_length"):
+                if getattr(self, name) is not None:
+                    raise ParameterError(
+                        f"{name} cannot be combined with subjects (each subject has its own "
+                        f"segment lengths), got {name} = {getattr(self, name)!r}",
+                        hint=f"remove {name} or subjects",
+                    )
+        for subject in subjects:
+            lu, lf = self._true_lengths(subject)
+            validate_simulation(
+                self.rate, self.duration, lu, lf, self.field_ut, self.dip_deg, self.gyro_sampling
+            )
         if not 0.0 <= self.static_duration < self.duration:
             raise ParameterError(
                 f"static_duration must be >= 0 and shorter than duration ({self.duration!r} s), "
@@ -184,26 +319,92 @@ class SyntheticArmSource(Source):
                 vector3(name, getattr(self, name))
         for name in ("upper_arm_sensor_rotation_deg", "forearm_sensor_rotation_deg"):
             vector3(name, getattr(self, name))
-        self._build_motion()  # checks the motion-specific ranges (period, amplitude_deg)
+        self._path_geometry()
+        for subject in subjects:
+            # checks the motion-specific ranges (period, amplitude_deg) and, for the
+            # desk paths, that every subject's arm reaches the path
+            self._build_motion(*self._true_lengths(subject))
 
-    def _build_motion(self) -> Motion:
+    def _length_errors(self) -> tuple[float, float]:
+        """(upper arm, forearm) relative length-measurement errors."""
+        e = self.length_measurement_error
+        values = (e, e) if _is_number(e) else e
+        if (
+            not isinstance(values, (tuple, list))
+            or len(values) != 2
+            or not all(_is_number(v) and math.isfinite(v) and v > -1.0 for v in values)
+        ):
+            raise ParameterError(
+                "length_measurement_error must be a finite number > -1 or two of them "
+                f"(upper arm, forearm), got {e!r}"
+            )
+        return float(values[0]), float(values[1])
+
+    def _subjects(self) -> list[Subject | None]:
+        if self.subjects is None:
+            return [None]
+        names = self.subjects
+        if isinstance(names, str) or not isinstance(names, (tuple, list)) or not names:
+            raise ParameterError(
+                f"subjects must be a non-empty list of subject names, got {names!r}"
+            )
+        if len(set(names)) != len(names):
+            raise ParameterError(f"subjects must not repeat a name, got {list(names)!r}")
+        return [get_subject(n) for n in names]
+
+    def _path_geometry(self) -> dict[str, Any]:
+        """Motion fields of the desk-path parameters that are set."""
+        out: dict[str, Any] = {}
+        for param, (fields, motions) in _PATH_PARAMS.items():
+            value = getattr(self, param)
+            if value is None:
+                continue
+            if self.motion not in motions:
+                raise ParameterError(
+                    f"{param} is only used by motion {' and '.join(map(repr, motions))}, "
+                    f"not {self.motion!r}"
+                )
+            values = (value,) if len(fields) == 1 else value
+            if (
+                not isinstance(values, (tuple, list))
+                or len(values) != len(fields)
+                or not all(_is_number(v) and math.isfinite(v) for v in values)
+            ):
+                raise ParameterError(
+                    f"{param} must be {len(fields)} finite number(s), got {value!r}"
+                )
+            out.update({f: float(v) for f, v in zip(fields, values, strict=True)})
+        return out
+
+    # -- building ---------------------------------------------------------------------
+
+    def _true_lengths(self, subject: Subject | None) -> tuple[float, float]:
+        if subject is not None:
+            return subject.upper_arm_length, subject.forearm_length
+        lu = DEFAULT_UPPER_ARM_LENGTH if self.upper_arm_length is None else self.upper_arm_length
+        lf = DEFAULT_FOREARM_LENGTH if self.forearm_length is None else self.forearm_length
+        return float(lu), float(lf)
+
+    def _build_motion(self, upper_arm_length: float, forearm_length: float) -> Motion:
         # motions that need the arm's geometry (the inverse-kinematics paths) declare
-        # the segment lengths as fields; they get the source's
+        # the segment lengths as fields; they get the simulated ones
         fields = {f.name for f in dataclasses.fields(MOTIONS[self.motion])}
-        geometry = {
-            k: getattr(self, k) for k in ("upper_arm_length", "forearm_length") if k in fields
-        }
+        lengths = {"upper_arm_length": upper_arm_length, "forearm_length": forearm_length}
+        geometry = {k: v for k, v in lengths.items() if k in fields}
         return make_motion(
             self.motion,
             period=self.period,
             amplitude_deg=self.amplitude_deg,
             static_duration=self.static_duration,
             ramp_duration=self.ramp_duration,
+            shoulder_motion_m=self.shoulder_motion_m,
+            shoulder_period=self.shoulder_period,
             **geometry,
+            **self._path_geometry(),
         )
 
-    def _mounts(self) -> dict[str, SensorMount]:
-        pos = default_positions(self.upper_arm_length, self.forearm_length)
+    def _mounts(self, upper_arm_length: float, forearm_length: float) -> dict[str, SensorMount]:
+        pos = default_positions(upper_arm_length, forearm_length)
         if self.upper_arm_sensor_position is not None:
             pos["upper_arm"] = vector3("upper_arm_sensor_position", self.upper_arm_sensor_position)
         if self.forearm_sensor_position is not None:
@@ -223,44 +424,95 @@ class SyntheticArmSource(Source):
             ),
         }
 
+    def _error_model(self) -> SensorModel:
+        return get_preset(self.sensor_model).with_noise_scale(self.noise_scale)
+
+    def start_pose_errors(self, seed: int, subject: str | None = None) -> dict[str, list[float]]:
+        """segment -> (3,) rotation vector (world frame, rad) of the held starting-pose
+        error for ``seed`` (and ``subject``): angle ``start_pose_error_deg``, axis
+        uniform on the sphere. Empty when ``start_pose_error_deg`` is 0."""
+        if self.start_pose_error_deg == 0.0:
+            return {}
+        number = 0 if subject is None else get_subject(subject).number
+        rng = np.random.default_rng([int(seed), number, _POSE_STREAM])
+        angle = math.radians(self.start_pose_error_deg)
+        out = {}
+        for seg in ("upper_arm", "forearm"):
+            axis = rng.standard_normal(3)
+            out[seg] = [float(v) for v in angle * axis / np.linalg.norm(axis)]
+        return out
+
     def _jsonable_params(self) -> dict[str, Any]:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.get_params().items()}
 
+    # -- the Source interface ---------------------------------------------------------
+
     def count(self, seeds: Sequence[int]) -> int:
-        return len(seeds)
+        return len(seeds) * len(self._subjects())
 
     def recordings(self, seeds: Sequence[int]) -> Iterator[Recording]:
-        """One recording per seed, named ``f"{motion}/rep{i:02d}"`` (i = index in ``seeds``).
+        """One recording per seed (per subject, subject after subject).
 
-        ``meta`` holds ``source``, ``params`` (this source's parameters), ``motion``
-        (the motion's resolved parameters), ``sensor_positions``, ``seed`` and
-        ``repetition``. The error-free simulation is computed once and shared.
+        Named ``f"{motion}/rep{i:02d}"`` (``f"{motion}/{subject}/rep{i:02d}"`` with
+        subjects; i = index in ``seeds``). ``meta`` holds ``source``, ``params``
+        (this source's parameters), ``motion`` (the motion's resolved parameters),
+        ``sensor_positions``, ``segment_lengths`` (measured), ``true_segment_lengths``,
+        ``seed`` and ``repetition`` (= i), and with subjects ``subject`` and
+        ``stature``; with ``start_pose_error_deg > 0`` also ``start_pose_error``
+        (segment -> rotation vector, degrees, world frame). The error-free simulation
+        is computed once per subject and shared by the seeds, unless the starting-pose
+        error makes every repetition's motion different.
         """
-        motion = self._build_motion()
-        mounts = self._mounts()
-        ideal = simulate_ideal(
-            motion,
-            mounts,
-            rate=self.rate,
-            duration=self.duration,
-            upper_arm_length=self.upper_arm_length,
-            forearm_length=self.forearm_length,
-            field_ut=self.field_ut,
-            dip_deg=self.dip_deg,
-            gyro_sampling=self.gyro_sampling,
-        )
-        base_meta = {
-            "source": "synthetic-arm",
-            "params": self._jsonable_params(),
-            "motion": motion.params(),
-            "sensor_positions": {k: list(m.position) for k, m in mounts.items()},
-        }
-        for i, seed in enumerate(seeds):
-            meta = dict(base_meta, seed=int(seed), repetition=i)
-            yield apply_sensor_model(
-                ideal,
-                self.sensor_model,
-                np.random.default_rng(int(seed)),
-                name=f"{self.motion}/rep{i:02d}",
-                meta=meta,
+        model = self._error_model()
+        e_u, e_f = self._length_errors()
+        for subject in self._subjects():
+            lu, lf = self._true_lengths(subject)
+            motion = self._build_motion(lu, lf)
+            mounts = self._mounts(lu, lf)
+            simulation = {
+                "rate": self.rate,
+                "duration": self.duration,
+                "upper_arm_length": lu,
+                "forearm_length": lf,
+                "field_ut": self.field_ut,
+                "dip_deg": self.dip_deg,
+                "gyro_sampling": self.gyro_sampling,
+            }
+            shared = None if self.start_pose_error_deg > 0 else simulate_ideal(
+                motion, mounts, **simulation
             )
+            base_meta: dict[str, Any] = {
+                "source": "synthetic-arm",
+                "params": self._jsonable_params(),
+                "motion": motion.params(),
+                "sensor_positions": {k: list(m.position) for k, m in mounts.items()},
+                "segment_lengths": {"upper_arm": lu * (1.0 + e_u), "forearm": lf * (1.0 + e_f)},
+                "true_segment_lengths": {"upper_arm": lu, "forearm": lf},
+            }
+            prefix = self.motion
+            if subject is not None:
+                base_meta.update(subject=subject.name, stature=subject.stature)
+                prefix = f"{self.motion}/{subject.name}"
+            for i, seed in enumerate(seeds):
+                meta = dict(base_meta, seed=int(seed), repetition=i)
+                ideal = shared
+                if ideal is None:
+                    errors = self.start_pose_errors(
+                        int(seed), None if subject is None else subject.name
+                    )
+                    meta["start_pose_error"] = {
+                        k: [math.degrees(v) for v in rv] for k, rv in errors.items()
+                    }
+                    ideal = simulate_ideal(motion, mounts, start_pose_error=errors, **simulation)
+                # the subject is part of the sensor-error stream; without subjects the
+                # stream is the seed alone
+                entropy: int | list[int] = (
+                    int(seed) if subject is None else [int(seed), subject.number]
+                )
+                yield apply_sensor_model(
+                    ideal,
+                    model,
+                    np.random.default_rng(entropy),
+                    name=f"{prefix}/rep{i:02d}",
+                    meta=meta,
+                )
