@@ -87,8 +87,8 @@ name = "upper-limb"
             assert (seg, m) in metrics
     for joint in ("elbow", "wrist"):
         assert (joint, "rms_position") in metrics and (joint, "drift_position") in metrics
-    # 2 estimators x 2 repetitions x (2 segments x 7 + 2 joints x 6) metrics
-    assert len(data["results"]) == 2 * 2 * (2 * 7 + 2 * 6)
+    # 2 estimators x 2 repetitions x (2 segments x 7 + 2 joints x 9 + the wrist's wrist_speed)
+    assert len(data["results"]) == 2 * 2 * (2 * 7 + 2 * 9 + 1)
     assert (out / "table.md").read_text().count("±") > 10
 
 

@@ -34,10 +34,20 @@ from fusionlab.testing import signals as sig
 REGISTRY = build_registry()
 
 
+#: Registered estimators left out of the kit, with the reason: pseudo-estimators that
+#: read the recording's ground truth (class attribute ``needs_truth``) have no
+#: sample-based path for the kit's signals to exercise.
+EXCLUDED: dict[str, str] = {}
+
+
 def _factories() -> dict[str, object]:
     out: dict[str, object] = {}
     for component in REGISTRY.components("estimator"):
         cls = component.load()  # a plugin whose class cannot be imported fails collection loudly
+        if getattr(cls, "needs_truth", False):
+            EXCLUDED[component.name] = ("needs ground truth: perturbs the recording's true orientations "
+                                        "and raises on IMU samples alone")
+            continue
         out[component.name] = cls
         if "use_magnetometer" in cls.param_names():
             out[f"{component.name}-9d"] = functools.partial(cls, use_magnetometer=True)
@@ -63,6 +73,21 @@ def test_builtins_are_all_checked():
         assert name in FACTORIES
     for name in ("ahrs-madgwick", "ahrs-mahony", "ahrs-ekf", "ahrs-complementary"):
         assert get_tags(FACTORIES[f"{name}-9d"]()).uses_magnetometer
+
+
+def test_truth_based_pseudo_estimators_are_excluded_and_refuse_samples():
+    from fusionlab.errors import InputDataError
+
+    assert "angle-noise" in EXCLUDED and "angle-noise" not in FACTORIES
+    assert all(getattr(REGISTRY.load("estimator", name), "needs_truth", False) for name in EXCLUDED)
+    assert not any(getattr(cls, "needs_truth", False) for cls in FACTORIES.values()
+                   if isinstance(cls, type))
+    s = sig.level_at_rest(duration=1.0, rate=25.0)
+    est = REGISTRY.load("estimator", "angle-noise")(variance_deg2=2.0)
+    with pytest.raises(InputDataError, match="needs the recording's ground truth"):
+        est.estimate(s.gyr, s.acc, rate=s.rate)
+    with pytest.raises(InputDataError, match="ground truth"):
+        est.reset(s.rate)
 
 
 def test_no_plugin_failed_to_load():

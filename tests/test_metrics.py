@@ -243,13 +243,18 @@ JOINT_METRICS = {
     "rms_position_z": "m",
     "drift_position": "m/s",
     "correlation": "1",
+    "relative_displacement": "%",
+    "relative_displacement_sd": "%",
+    "wilcoxon_truth_p": "p",
 }
+#: Reported for the wrist only (path_correlation only with a designed path in the truth).
+WRIST_METRICS = {"wrist_speed": "m/s", "path_correlation": "1"}
 
 
 def test_metric_table_describes_every_metric():
-    assert set(metrics.METRICS) == set(SEGMENT_METRICS) | set(JOINT_METRICS)
+    assert set(metrics.METRICS) == set(SEGMENT_METRICS) | set(JOINT_METRICS) | set(WRIST_METRICS)
     for name, info in metrics.METRICS.items():
-        assert info.unit == (SEGMENT_METRICS | JOINT_METRICS)[name]
+        assert info.unit == (SEGMENT_METRICS | JOINT_METRICS | WRIST_METRICS)[name]
         assert info.description and "\n" not in info.description
 
 
@@ -264,7 +269,7 @@ def test_evaluate_arm_names_units_and_values():
     pose = Pose(est_q, est_p)
     out = metrics.evaluate_arm(truth, pose, STARTING_POSES["paper"], t, first=25)
     table = {(m.target, m.metric): m for m in out}
-    assert len(table) == len(out) == 2 * 7 + 2 * 6
+    assert len(table) == len(out) == 2 * 7 + 2 * 9 + 1  # + the wrist's wrist_speed
     for seg in ("upper_arm", "forearm"):
         for name, unit in SEGMENT_METRICS.items():
             assert table[seg, name].unit == unit
@@ -304,6 +309,10 @@ def test_evaluate_arm_respects_first_sample_and_valid():
     for m in out:
         if m.metric == "correlation":
             assert m.value == pytest.approx(1.0, abs=1e-12)
+        elif m.metric == "wilcoxon_truth_p":  # no difference at all on the scored samples
+            assert m.value == 1.0
+        elif m.metric == "wrist_speed":  # a property of the truth, not an error
+            assert m.value > 0.0
         else:
             assert m.value == pytest.approx(0.0, abs=1e-4), m
     # without the mask the corrupted samples count

@@ -28,6 +28,7 @@ BUILTINS = {
         "ahrs-mahony",
         "ahrs-ekf",
         "ahrs-complementary",
+        "angle-noise",
     },
     "body_model": {"upper-limb"},
 }

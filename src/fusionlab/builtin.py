@@ -51,6 +51,12 @@ def fusionlab_register_estimators(register: Register) -> None:
         ("ahrs-complementary", "AhrsComplementary", "Complementary filter from ahrs, ENU adapter."),
     ):
         register(name, f"fusionlab.estimators.ahrs_filters:{cls}", text)
+    register(
+        "angle-noise",
+        "fusionlab.estimators.angle_noise:AngleNoise",
+        "Pseudo-estimator (needs ground truth): the true segment orientations with Gaussian "
+        "noise on their ZYX Euler angles, Zhou & Hu's synthetic test (Table I).",
+    )
 
 
 @hookimpl

@@ -17,6 +17,11 @@ Orientation errors follow the BROAD benchmark (Laidig et al., Data 6(7), 2021): 
 Euler-angle errors compare the aerospace ZYX angles (roll about x, pitch about y,
 yaw about z; :func:`fusionlab.quaternion.to_euler_zyx`) of estimate and truth,
 each taken relative to a reference orientation (see :func:`euler_angle_errors`).
+
+Joint positions are also scored as Zhou & Hu's Table I does, relative to the
+joint's distance from the shoulder (:func:`relative_displacement`, percent), and
+against the null hypothesis of no systematic difference from the truth
+(:func:`wilcoxon_per_axis`, the paper's Task 2 test).
 """
 
 from __future__ import annotations
@@ -321,6 +326,90 @@ def mean_correlation(
     return float(np.mean(r[ok])) if ok.any() else float("nan")
 
 
+def relative_displacement(
+    p_est: ArrayLike, p_ref: ArrayLike, p_origin: ArrayLike | None = None
+) -> FloatArray:
+    """Per-sample ΔD/D = ``|p_est − p_ref| / |p_ref − p_origin| · 100``, percent (N,).
+
+    Zhou & Hu's Table I measure: the displacement of the estimated joint from the
+    true one over the true joint's distance ``D`` from ``p_origin`` (the shoulder;
+    ``None`` = the world origin, where the body models put it). ``p_origin`` is (3,)
+    or (N, 3) metres. A sample with ``D = 0`` gives NaN.
+    """
+    e = _vectors("p_est", p_est)
+    r = _vectors("p_ref", p_ref)
+    n = _same_length(p_est=e, p_ref=r)
+    o = np.zeros(3) if p_origin is None else np.asarray(p_origin, dtype=float)
+    if o.shape not in ((3,), (n, 3)):
+        raise InputDataError(f"p_origin must have shape (3,) or ({n}, 3), got {o.shape}")
+    dist = np.linalg.norm(r - o, axis=-1)
+    disp = np.linalg.norm(e - r, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(dist > 0.0, 100.0 * disp / np.where(dist > 0.0, dist, 1.0), np.nan)
+
+
+def mean_sd(x: ArrayLike, mask: ArrayLike | None = None) -> tuple[float, float]:
+    """Mean and sample SD (``ddof=1``) of the finite masked values of ``x`` (N,).
+
+    NaN mean without a finite value, NaN SD with fewer than two.
+    """
+    a = np.asarray(x, dtype=float)
+    if a.ndim != 1:
+        raise InputDataError(f"values must have shape (N,), got {a.shape}")
+    sel = a[_mask(mask, a.shape[0])]
+    sel = sel[np.isfinite(sel)]
+    mean = float(np.mean(sel)) if sel.shape[0] else float("nan")
+    sd = float(np.std(sel, ddof=1)) if sel.shape[0] > 1 else float("nan")
+    return mean, sd
+
+
+def speed(t: ArrayLike, p: ArrayLike) -> FloatArray:
+    """Per-sample speed ``|dp/dt|`` (N,), m/s, by central differences (one-sided at the ends).
+
+    NaN for fewer than two samples.
+    """
+    tt = np.asarray(t, dtype=float)
+    pp = _vectors("p", p)
+    if tt.shape != (pp.shape[0],):
+        raise InputDataError(f"time must have shape ({pp.shape[0]},), got {tt.shape}")
+    if pp.shape[0] < 2:
+        return np.full(pp.shape[0], np.nan)
+    return np.linalg.norm(np.gradient(pp, tt, axis=0), axis=1)
+
+
+def mean_speed(t: ArrayLike, p: ArrayLike, mask: ArrayLike | None = None) -> float:
+    """Mean of :func:`speed` over the masked samples, m/s (non-finite speeds left out)."""
+    return mean_sd(speed(t, p), mask)[0]
+
+
+def wilcoxon_per_axis(
+    p_est: ArrayLike, p_ref: ArrayLike, mask: ArrayLike | None = None, *, atol: float = 1e-12
+) -> FloatArray:
+    """Two-sided Wilcoxon signed-rank p of estimate vs truth along each axis, (3,).
+
+    The test is :func:`fusionlab.stats.paired_wilcoxon` on the masked samples of one
+    coordinate (p = 1 when every difference is zero, NaN over no samples). A
+    difference of at most ``atol`` (metres) counts as zero, as the test discards
+    zeros: rounding residues of an exact estimate (1e-16 m) share a sign often
+    enough to look "significant" otherwise. It is the
+    test the paper applies to estimated vs optical joint positions (reporting
+    p > 0.05), and the same caveat applies: the samples of one trial are serially
+    correlated, not independent, so the test's effective sample size is far smaller
+    than the sample count and the p-values are anti-conservative (too small when
+    there is a difference, though "p > 0.05" is then also weaker evidence of
+    agreement than it looks: a large p only says that the error has no consistent
+    sign, never that it is small).
+    """
+    from .stats import paired_wilcoxon
+
+    e = _vectors("p_est", p_est)
+    r = _vectors("p_ref", p_ref)
+    m = _mask(mask, _same_length(p_est=e, p_ref=r))
+    d = e[m] - r[m]
+    d[np.abs(d) <= atol] = 0.0
+    return np.array([paired_wilcoxon(d[:, i], np.zeros(d.shape[0])).p_value for i in range(3)])
+
+
 # -- the arm evaluation ------------------------------------------------------------------
 
 
@@ -338,7 +427,8 @@ class MetricValue:
     value:
         The value (NaN when undefined, e.g. over no samples).
     unit:
-        Unit of ``value`` (``"deg"``, ``"deg/s"``, ``"m"``, ``"m/s"``, ``"1"``).
+        Unit of ``value`` (``"deg"``, ``"deg/s"``, ``"m"``, ``"m/s"``, ``"1"``, ``"%"``,
+        ``"p"`` for a p-value).
     """
 
     target: str
@@ -354,6 +444,9 @@ class MetricInfo:
     unit: str
     applies_to: Literal["segment", "joint"]
     description: str
+    #: ``False`` for metrics that are not errors (a property of the reference such
+    #: as ``wrist_speed``, or a p-value): reported, never put through paired tests.
+    compared: bool = True
 
 
 _S: Literal["segment"] = "segment"
@@ -384,8 +477,31 @@ METRICS: Mapping[str, MetricInfo] = MappingProxyType(
         "correlation": MetricInfo(
             "1", _J, "Pearson r of estimated vs true position, mean over non-constant axes."
         ),
+        "relative_displacement": MetricInfo(
+            "%", _J, "Mean over samples of ΔD/D = |p_est − p_true| / |p_true − p_shoulder| · 100 "
+            "(Zhou & Hu Table I)."
+        ),
+        "relative_displacement_sd": MetricInfo(
+            "%", _J, "SD over samples (ddof=1) of ΔD/D, the per-trial spread (Table I)."
+        ),
+        "wrist_speed": MetricInfo(
+            "m/s", _J, "Wrist only: mean true wrist speed over the scored samples (the speed simulated).",
+            compared=False,
+        ),
+        "path_correlation": MetricInfo(
+            "1", _J, "Wrist only, with a designed path in the truth ('wrist_path'): Pearson r of the "
+            "estimated wrist vs the designed path, mean over non-constant axes."
+        ),
+        "wilcoxon_truth_p": MetricInfo(
+            "p", _J, "Smallest over x, y, z of the two-sided Wilcoxon signed-rank p of estimated vs "
+            "true coordinates over the samples (anti-conservative: samples are serially correlated).",
+            compared=False,
+        ),
     }
 )
+
+#: Truth joint holding the designed path point of a path-following motion, world metres.
+WRIST_PATH = "wrist_path"
 
 
 def _valid_mask(n: int, first: int, valid: ArrayLike | None) -> BoolArray:
@@ -464,8 +580,13 @@ def evaluate_arm(
     -------
     A list of :class:`MetricValue`: for each segment in :data:`SEGMENT_TARGETS`
     present in both truth and pose, the seven segment metrics of :data:`METRICS`
-    (deg, deg/s); for each joint in :data:`JOINT_TARGETS` present in both, the six
-    joint metrics (m, m/s, 1). Targets the truth (or the pose) lacks are skipped.
+    (deg, deg/s); for each joint in :data:`JOINT_TARGETS` present in both, the
+    position metrics (m, m/s, 1), ``relative_displacement`` and its ``_sd`` (%,
+    ΔD/D with D the true joint's distance from the true shoulder,
+    ``truth.joint_positions["shoulder"]``, or the origin without one) and
+    ``wilcoxon_truth_p`` (p); for the wrist also ``wrist_speed`` (m/s, from the
+    true wrist) and, when the truth has a designed path :data:`WRIST_PATH`,
+    ``path_correlation``. Targets the truth (or the pose) lacks are skipped.
     Positions are compared as they are (world frame, the body model's shoulder at
     the origin).
     """
@@ -481,6 +602,10 @@ def evaluate_arm(
         ref0 = reference.get(seg, quat.IDENTITY)
         out += _orientation_metrics(seg, q_est, q_ref, mask, t, ref0)
 
+    shoulder = truth.joint_positions.get("shoulder")
+    if shoulder is not None:
+        shoulder = _vectors("truth.joint_positions['shoulder']", shoulder)
+        _same_length(shoulder=shoulder, time=t)
     for joint in JOINT_TARGETS:
         if joint not in truth.joint_positions or joint not in pose.joint_positions:
             continue
@@ -488,6 +613,7 @@ def evaluate_arm(
         p_est = _vectors(f"pose.joint_positions[{joint!r}]", pose.joint_positions[joint])
         _same_length(truth=p_ref, pose=p_est, time=t)
         axes = rms_position_error_per_axis(p_est, p_ref, mask)
+        rel_mean, rel_sd = mean_sd(relative_displacement(p_est, p_ref, shoulder), mask)
         values = [
             ("rms_position", rms_position_error(p_est, p_ref, mask)),
             ("rms_position_x", axes[0]),
@@ -495,7 +621,18 @@ def evaluate_arm(
             ("rms_position_z", axes[2]),
             ("drift_position", position_drift(t, p_est, p_ref, mask)),
             ("correlation", mean_correlation(p_est, p_ref, mask)),
+            ("relative_displacement", rel_mean),
+            ("relative_displacement_sd", rel_sd),
         ]
+        if joint == "wrist":
+            values.append(("wrist_speed", mean_speed(t, p_ref, mask)))
+            if WRIST_PATH in truth.joint_positions:
+                path = _vectors(f"truth.joint_positions[{WRIST_PATH!r}]", truth.joint_positions[WRIST_PATH])
+                _same_length(truth=path, time=t)
+                values.append(("path_correlation", mean_correlation(p_est, path, mask)))
+        p_axes = wilcoxon_per_axis(p_est, p_ref, mask)
+        p_axes = p_axes[np.isfinite(p_axes)]
+        values.append(("wilcoxon_truth_p", float(np.min(p_axes)) if p_axes.size else float("nan")))
         out += [MetricValue(joint, m, float(v), METRICS[m].unit) for m, v in values]
     return out
 
@@ -547,6 +684,7 @@ __all__ = [
     "JOINT_TARGETS",
     "METRICS",
     "SEGMENT_TARGETS",
+    "WRIST_PATH",
     "MetricInfo",
     "MetricValue",
     "angle_drift",
@@ -558,10 +696,13 @@ __all__ = [
     "heading_error",
     "inclination_error",
     "mean_correlation",
+    "mean_sd",
+    "mean_speed",
     "pearson_per_axis",
     "position_drift",
     "position_error",
     "position_error_norm",
+    "relative_displacement",
     "rms",
     "rms_euler_angle_errors",
     "rms_heading_error",
@@ -570,6 +711,8 @@ __all__ = [
     "rms_position_error_per_axis",
     "rms_total_angle_error",
     "slope",
+    "speed",
     "total_angle_error",
+    "wilcoxon_per_axis",
     "wrap_angle",
 ]

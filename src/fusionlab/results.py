@@ -4,6 +4,14 @@ The core builds plain data: tidy rows (one per estimator × trial × target ×
 metric), summary tables (mean ± SD over repetitions, one column per estimator) and
 paired tests. Rendering to a terminal lives in :mod:`fusionlab.cli`; Markdown, CSV
 and JSON writers live here.
+
+Paired tests follow ``Scenario.paired``: ``"estimators"`` tests every estimator
+against the baseline estimator within each source; ``"sources"`` tests every source
+(condition: a speed, a noise level, a placement) against the baseline source for
+each estimator, with a Friedman test across all sources when there are three or
+more, and shows per-estimator "conditions" tables (sources in columns, the way the
+paper's Tables II and III read). A scenario whose results contain
+``relative_displacement`` also gets the paper's Table I (:meth:`ScenarioResult.table1`).
 """
 
 from __future__ import annotations
@@ -23,7 +31,7 @@ from .metrics import METRICS
 from .registry import Registry, get_registry
 from .runner import Plan, RunOutcome
 from .scenario.model import Scenario
-from .stats import pairwise_wilcoxon, summarize
+from .stats import friedman_test, pairwise_wilcoxon, summarize
 
 #: Rows of the printed table, in order (the paper's Table IV, then positions).
 TABLE_ROWS: tuple[tuple[str, str], ...] = (
@@ -37,7 +45,9 @@ TABLE_ROWS: tuple[tuple[str, str], ...] = (
 #: Rows for orientation-only scenarios (no body model), per sensor target.
 ORIENTATION_METRICS: tuple[str, ...] = ("rms_inclination", "rms_heading", "rms_total")
 
-_DECIMALS = {"deg": 2, "deg/s": 3, "m": 3, "m/s": 4, "1": 3}
+_DECIMALS = {"deg": 2, "deg/s": 3, "m": 3, "m/s": 4, "1": 3, "%": 2, "p": 3}
+#: Decimals of the Table I cells (ΔD/D, %).
+_TABLE1_DECIMALS = 3
 _TOOL_DISTRIBUTIONS = ("numpy", "scipy", "filterpy", "ahrs", "pluggy", "h5py")
 
 
@@ -52,6 +62,16 @@ class Table:
     columns: tuple[str, ...]
     rows: tuple[tuple[str, str, str, tuple[str, ...]], ...]
     notes: tuple[str, ...] = ()
+
+
+#: Columns of :meth:`ScenarioResult.table1`.
+TABLE1_COLUMNS: tuple[str, ...] = ("type B mean", "type B SD", "type A SD", "n")
+TABLE1_NOTE = (
+    "per trial r: m_r = mean over the scored samples of ΔD/D, s_r = its SD over those samples; "
+    "type B mean = mean over trials of m_r, type B SD = mean over trials of s_r (both against "
+    "ground truth); type A SD = SD over trials (ddof=1) of m_r (spread of the repetitions); "
+    "n = trials"
+)
 
 
 @dataclass
@@ -115,22 +135,40 @@ class ScenarioResult:
     # -- summaries ----------------------------------------------------------------
 
     def tables(self) -> list[Table]:
-        """One summary table per source, then one paired-test table per source.
+        """The printed tables, in order.
 
-        A source whose trials carry groups (BROAD) in an orientation-only scenario
-        gets a table of group means instead: rows are metric × group, each cell the
-        mean over the trials of that group (the benchmark's aggregation rule).
+        With ``paired = "estimators"`` (the default): one summary table per source
+        (columns: estimators), then its paired-test table. A source whose trials
+        carry groups (BROAD) in an orientation-only scenario gets a table of group
+        means instead: rows are metric × group, each cell the mean over the trials of
+        that group (the benchmark's aggregation rule).
+
+        With ``paired = "sources"``: per estimator, a conditions table (columns:
+        sources) and the paired tests of every source against the baseline source
+        (:meth:`source_tests`).
+
+        Then, when ``[metrics] include`` names ``relative_displacement``, Table I per source
+        (:meth:`table1`).
         """
         out = []
+        by_sources = self.scenario.paired == "sources"
         for src in (s.label for s in self.scenario.sources):
             runs = [o for o in self.outcomes if o.source == src]
             if self.scenario.body_model is None and any(o.groups for o in runs):
                 out.append(self._group_table(src, runs))
-                out.extend(self._tables_for(src, paired_only=True))
-            else:
+                if not by_sources:
+                    out.extend(self._tables_for(src, paired_only=True))
+            elif not by_sources:
                 out.extend(self._tables_for(src))
             if src in self.tuning:
                 out.append(tuning_table(src, self.tuning[src]))
+        if by_sources:
+            for est in (e.label for e in self.scenario.estimators):
+                out.append(self.conditions_table(est))
+                paired = self._source_tests_table(est)
+                if paired is not None:
+                    out.append(paired)
+        out.extend(self.table1())
         return out
 
     def _group_table(self, src: str, runs: list[RunOutcome]) -> Table:
@@ -235,6 +273,8 @@ class ScenarioResult:
         labels = [e.label for e in self.scenario.estimators]
         out = []
         for target, metric in self._row_keys(source):
+            if not _compared(metric):
+                continue
             table = {est: {str(r): v for r, v in values.get((source, est, target, metric), {}).items()}
                      for est in labels}
             if len(table[base]) < 2:
@@ -242,11 +282,166 @@ class ScenarioResult:
             for res in pairwise_wilcoxon(table, baseline=base, correction="holm"):
                 if res.n < 2:
                     continue
-                out.append({"source": source, "target": target, "metric": metric, "baseline": base,
-                            "estimator": res.a, "n": res.n, "statistic": _num(res.statistic),
+                out.append({"kind": "estimators", "source": source, "target": target, "metric": metric,
+                            "baseline": base, "estimator": res.a, "n": res.n, "statistic": _num(res.statistic),
                             "p_value": _num(res.p_value), "p_holm": _num(res.p_adjusted),
                             "rank_biserial": _num(res.rank_biserial),
                             "median_difference": _num(res.median_difference)})
+        return out
+
+    # -- conditions: sources compared for each estimator ------------------------------
+
+    def _all_row_keys(self) -> list[tuple[str, str]]:
+        """The (target, metric) rows of every source, in first-seen order."""
+        keys: list[tuple[str, str]] = []
+        for src in (s.label for s in self.scenario.sources):
+            keys += [k for k in self._row_keys(src) if k not in keys]
+        return keys
+
+    def source_tests(self, estimator: str) -> list[dict[str, Any]]:
+        """Tests between sources (conditions) for one estimator, per (target, metric) row.
+
+        ``kind = "sources"`` entries: a two-sided Wilcoxon signed-rank test of every
+        source against ``scenario.baseline_source``, pairs matched by repetition (the
+        sources of a scenario share their seeds repetition by repetition), p-values
+        Holm–Bonferroni adjusted within the row (over that estimator's comparisons
+        against the baseline source for that target and metric). ``kind =
+        "friedman"`` entries (three or more sources): a Friedman test across all
+        sources on the repetitions every source has (:func:`fusionlab.stats.friedman_test`).
+        """
+        values = self._values()
+        base = self.scenario.baseline_source
+        sources = [s.label for s in self.scenario.sources]
+        out: list[dict[str, Any]] = []
+        for target, metric in self._all_row_keys():
+            if not _compared(metric):
+                continue
+            table = {src: {str(r): v for r, v in values.get((src, estimator, target, metric), {}).items()}
+                     for src in sources}
+            if len(table[base]) < 2:
+                continue
+            for res in pairwise_wilcoxon(table, baseline=base, correction="holm"):
+                if res.n < 2:
+                    continue
+                out.append({"kind": "sources", "estimator": estimator, "target": target, "metric": metric,
+                            "baseline": base, "source": res.a, "n": res.n, "statistic": _num(res.statistic),
+                            "p_value": _num(res.p_value), "p_holm": _num(res.p_adjusted),
+                            "rank_biserial": _num(res.rank_biserial),
+                            "median_difference": _num(res.median_difference)})
+            if len(sources) >= 3:
+                fr = friedman_test(table)
+                if fr.n >= 2:
+                    out.append({"kind": "friedman", "estimator": estimator, "target": target, "metric": metric,
+                                "sources": list(fr.conditions), "n": fr.n, "k": fr.k,
+                                "statistic": _num(fr.statistic), "p_value": _num(fr.p_value)})
+        return out
+
+    def conditions_table(self, estimator: str) -> Table:
+        """One estimator's mean ± SD over repetitions, one column per source (condition)."""
+        values = self._values()
+        units = self._units()
+        sources = tuple(s.label for s in self.scenario.sources)
+        n_total = {src: len({o.repetition for o in self.outcomes if o.source == src}) for src in sources}
+        rows = []
+        for target, metric in self._all_row_keys():
+            cells = tuple(_cell(list(values.get((src, estimator, target, metric), {}).values()),
+                                units.get(metric, ""), n_total[src]) for src in sources)
+            rows.append((target, metric, units.get(metric, ""), cells))
+        notes = []
+        for src in sources:
+            runs = [o for o in self.outcomes if o.source == src and o.estimator == estimator]
+            failed = [o for o in runs if not o.ok]
+            if failed:
+                reasons = sorted({o.error or "" for o in failed})
+                notes.append(f"{src}: failed in {len(failed)} of {len(runs)} runs: " + "; ".join(reasons[:3]))
+        n = max(n_total.values(), default=0)
+        title = (f"{self.scenario.name} — {estimator}: mean ± SD over {n} trial{'s' * (n != 1)}, "
+                 "one column per source")
+        return Table(title, sources, tuple(rows), tuple(notes))
+
+    def _source_tests_table(self, estimator: str) -> Table | None:
+        tests = self.source_tests(estimator)
+        if not tests:
+            return None
+        base = self.scenario.baseline_source
+        others = [s.label for s in self.scenario.sources if s.label != base]
+        friedman = len(self.scenario.sources) >= 3
+        columns = tuple(others) + (("Friedman",) if friedman else ())
+        cells_by_key: dict[tuple[str, str], list[str]] = {}
+        for t in tests:
+            cells = cells_by_key.setdefault((t["target"], t["metric"]), ["–"] * len(columns))
+            i = len(others) if t["kind"] == "friedman" else others.index(t["source"])
+            p = t["p_value"] if t["kind"] == "friedman" else t["p_holm"]
+            cells[i] = "n/a" if p is None else f"{p:.3g}" + (" *" if p < 0.05 else "")
+        rows = tuple((tg, mt, "p", tuple(cells_by_key[(tg, mt)])) for tg, mt in self._all_row_keys()
+                     if (tg, mt) in cells_by_key)
+        notes = ["* p < 0.05; pairs matched by repetition (the sources share seeds); raw p, rank-biserial "
+                 f"effect sizes and median differences are in results.json and paired_{_file_stem(estimator)}.csv"]
+        if friedman:
+            notes.append("Friedman: test across all sources on the repetitions every source has (raw p, "
+                         f"one test per row); statistics in friedman_{_file_stem(estimator)}.csv")
+        return Table(f"{estimator}: paired Wilcoxon signed-rank test of each source against {base} "
+                     "(two-sided p, Holm-adjusted per row)", columns, rows, tuple(notes))
+
+    # -- Table I: relative displacement, type A and type B ------------------------------
+
+    def table1_data(self, source: str) -> list[dict[str, Any]]:
+        """The numbers of Table I for one source: one entry per estimator × joint.
+
+        With ``m_r`` the per-trial mean ΔD/D (metric ``relative_displacement``, %) and
+        ``s_r`` the per-trial SD over samples (``relative_displacement_sd``) of
+        repetition ``r``:
+
+        * ``type_b_mean`` = mean over repetitions of ``m_r`` (against ground truth);
+        * ``type_b_sd`` = mean over repetitions of ``s_r`` (the typical spread of the
+          error within one trial, against ground truth);
+        * ``type_a_sd`` = SD (``ddof=1``) over repetitions of ``m_r`` (the spread of
+          the repeated trials).
+
+        NaN values are left out; ``n`` counts the repetitions with a mean.
+        """
+        values = self._values()
+        out = []
+        for est in (e.label for e in self.scenario.estimators):
+            for joint in ("elbow", "wrist"):
+                means = list(values.get((source, est, joint, "relative_displacement"), {}).values())
+                if not means:
+                    continue
+                sds = list(values.get((source, est, joint, "relative_displacement_sd"), {}).values())
+                sm, ss = summarize(means), summarize(sds) if sds else None
+                out.append({"source": source, "estimator": est, "joint": joint, "n": sm.n,
+                            "type_b_mean": _num(sm.mean), "type_b_sd": None if ss is None else _num(ss.mean),
+                            "type_a_sd": _num(sm.sd)})
+        return out
+
+    def _wants_table1(self) -> bool:
+        # a Table I only where the scenario asks for ΔD/D, not in every arm scenario
+        return "relative_displacement" in self.scenario.metrics
+
+    def table1(self) -> list[Table]:
+        """Zhou & Hu's Table I per source, when ``[metrics] include`` names ``relative_displacement``.
+
+        Rows: estimator label (the ``angle-noise`` variance sweep, or any estimator)
+        × joint; columns type-B mean, type-B SD and type-A SD of ΔD/D, % (defined in
+        :meth:`table1_data` and in the table's note).
+        """
+        out = []
+        if not self._wants_table1():
+            return out
+        for src in (s.label for s in self.scenario.sources):
+            data = self.table1_data(src)
+            if not data:
+                continue
+
+            def fmt(x: float | None) -> str:
+                return "n/a" if x is None else f"{x:.{_TABLE1_DECIMALS}f}"
+
+            rows = tuple((d["estimator"], d["joint"], "%",
+                          (fmt(d["type_b_mean"]), fmt(d["type_b_sd"]), fmt(d["type_a_sd"]), str(d["n"])))
+                         for d in data)
+            notes = (TABLE1_NOTE,)
+            out.append(Table(f"{self.scenario.name} — {src}: Table I, ΔD/D = |p_est − p_true| / "
+                             "|p_true − p_shoulder| (%)", TABLE1_COLUMNS, rows, notes))
         return out
 
     # -- files --------------------------------------------------------------------
@@ -293,20 +488,81 @@ class ScenarioResult:
                                       title=f"{self.scenario.name}: {src}")
                 for ext in (".tex", ".csv"):
                     written.append(write_table(table, d / f"summary_{stem}{suffix}{ext}"))
-            tests = self.paired_tests(src)
+            tests = self.paired_tests(src) if self.scenario.paired == "estimators" else []
             if tests:
-                from .stats import PairwiseResult
-
-                by_metric: dict[str, list[PairwiseResult]] = defaultdict(list)
-                for t in tests:
-                    by_metric[f"{t['target']}.{t['metric']}"].append(PairwiseResult(
-                        a=t["estimator"], b=t["baseline"], n=t["n"], statistic=_nan(t["statistic"]),
-                        p_value=_nan(t["p_value"]), p_adjusted=_nan(t["p_holm"]),
-                        rank_biserial=_nan(t["rank_biserial"]), median_difference=_nan(t["median_difference"]),
-                        correction="holm"))
-                table = pairwise_table(dict(by_metric), title=f"{self.scenario.name}: {src}, paired tests")
+                table = pairwise_table(_pairwise_blocks(tests, "estimator"),
+                                       title=f"{self.scenario.name}: {src}, paired tests")
                 for ext in (".tex", ".csv"):
                     written.append(write_table(table, d / f"paired_{stem}{ext}"))
+        if self.scenario.paired == "sources":
+            written += self._write_condition_exports(d)
+        written += self._write_table1_exports(d)
+        return written
+
+    def _write_condition_exports(self, d: Path) -> list[Path]:
+        """Per estimator: the conditions summary (rows: sources), the paired tests
+        against the baseline source, and the Friedman tests, as LaTeX and CSV."""
+        from .export import Column, DataTable, Row, pairwise_table, results_table, write_table
+
+        units = self._units()
+        keys = self._all_row_keys()
+        col_units = {f"{t}.{m}": units.get(m, "") for t, m in keys}
+        decimals = {f"{t}.{m}": _DECIMALS.get(units.get(m, ""), 3) for t, m in keys}
+        values = self._values()
+        written = []
+        for est in (e.label for e in self.scenario.estimators):
+            stem = _file_stem(est)
+            per_source = {}
+            for src in (s.label for s in self.scenario.sources):
+                per = {f"{t}.{m}": list(values.get((src, est, t, m), {}).values()) for t, m in keys}
+                per_source[src] = {k: v for k, v in per.items() if v}
+            table = results_table(per_source, statistic="mean_sd", units=col_units, decimals=decimals,
+                                  title=f"{self.scenario.name}: {est}, by source", row_header="source")
+            for ext in (".tex", ".csv"):
+                written.append(write_table(table, d / f"conditions_{stem}{ext}"))
+            tests = self.source_tests(est)
+            pairs = [t for t in tests if t["kind"] == "sources"]
+            if pairs:
+                table = pairwise_table(_pairwise_blocks(pairs, "source"),
+                                       title=f"{self.scenario.name}: {est}, sources against "
+                                             f"{self.scenario.baseline_source}")
+                for ext in (".tex", ".csv"):
+                    written.append(write_table(table, d / f"paired_{stem}{ext}"))
+            friedman = [t for t in tests if t["kind"] == "friedman"]
+            if friedman:
+                rows = tuple(Row((f"{t['target']}.{t['metric']}",),
+                                 ((float(t["n"]),), (float(t["k"]),), (_nan(t["statistic"]),), (_nan(t["p_value"]),)))
+                             for t in friedman)
+                table = DataTable(("metric",), (Column("n", style="count"), Column("k", style="count"),
+                                                Column("chi2", decimals=3), Column("p", style="p")), rows,
+                                  f"{self.scenario.name}: {est}, Friedman test across sources",
+                                  ("n: repetitions every source has; k: sources; "
+                                   "scipy.stats.friedmanchisquare, raw p",))
+                for ext in (".tex", ".csv"):
+                    written.append(write_table(table, d / f"friedman_{stem}{ext}"))
+        return written
+
+    def _write_table1_exports(self, d: Path) -> list[Path]:
+        """Table I per source with ``relative_displacement`` results, as LaTeX and CSV."""
+        from .export import Column, DataTable, Row, write_table
+
+        written: list[Path] = []
+        if not self._wants_table1():
+            return written
+        for src in (s.label for s in self.scenario.sources):
+            data = self.table1_data(src)
+            if not data:
+                continue
+            columns = tuple(Column(c, "%", decimals=_TABLE1_DECIMALS) for c in TABLE1_COLUMNS[:3]) + (
+                Column("n", style="count"),)
+            rows = tuple(Row((e["estimator"], e["joint"]),
+                             ((_nan(e["type_b_mean"]),), (_nan(e["type_b_sd"]),), (_nan(e["type_a_sd"]),),
+                              (float(e["n"]),)))
+                         for e in data)
+            table = DataTable(("estimator", "joint"), columns, rows,
+                              f"{self.scenario.name}: {src}, Table I (ΔD/D, %)", (TABLE1_NOTE,))
+            for ext in (".tex", ".csv"):
+                written.append(write_table(table, d / f"table1_{_file_stem(src)}{ext}"))
         return written
 
     def to_json(self, *, registry: Registry | None = None) -> dict[str, Any]:
@@ -333,7 +589,10 @@ class ScenarioResult:
             "results": [{**r, "value": _num(r["value"])} for r in self.rows()],
             "failures": [{"source": o.source, "trial": o.trial, "repetition": o.repetition,
                           "estimator": o.estimator, "error": o.error} for o in self.failures()],
-            "paired_tests": [t for s in sc.sources for t in self.paired_tests(s.label)],
+            "paired_tests": ([t for e in sc.estimators for t in self.source_tests(e.label)]
+                             if sc.paired == "sources" else
+                             [t for s in sc.sources for t in self.paired_tests(s.label)]),
+            "table1": [e for s in sc.sources for e in self.table1_data(s.label)],
             "tuning": {src: _tuning_json(t) for src, t in self.tuning.items()},
             "summary": [{"title": t.title, "columns": list(t.columns),
                          "rows": [{"target": r[0], "metric": r[1], "unit": r[2], "cells": list(r[3])}
@@ -417,10 +676,34 @@ def _cell(values: Iterable[float], unit: str, n_total: int) -> str:
     d = _DECIMALS.get(unit, 3)
     if s.n == 0:
         return "n/a"
-    text = f"{s.mean:.{d}f}" if s.n == 1 or math.isnan(s.sd) else f"{s.mean:.{d}f}±{s.sd:.{d}f}"
+    form = ".3g" if unit == "p" else f".{d}f"  # p-values span many decades
+    text = f"{s.mean:{form}}" if s.n == 1 or math.isnan(s.sd) else f"{s.mean:{form}}±{s.sd:{form}}"
     if len(vals) < n_total:
         text += f" (n={len(vals)})"
     return text
+
+
+def _pairwise_blocks(tests: Sequence[dict[str, Any]], compared: str) -> dict[str, list[Any]]:
+    """Paired-test entries as :class:`~fusionlab.stats.PairwiseResult` blocks per metric row;
+    ``compared`` names the entry field holding side ``a`` (``"estimator"`` or ``"source"``)."""
+    from .stats import PairwiseResult
+
+    by_metric: dict[str, list[PairwiseResult]] = defaultdict(list)
+    for t in tests:
+        by_metric[f"{t['target']}.{t['metric']}"].append(PairwiseResult(
+            a=t[compared], b=t["baseline"], n=t["n"], statistic=_nan(t["statistic"]),
+            p_value=_nan(t["p_value"]), p_adjusted=_nan(t["p_holm"]),
+            rank_biserial=_nan(t["rank_biserial"]), median_difference=_nan(t["median_difference"]),
+            correction="holm"))
+    return dict(by_metric)
+
+
+def _compared(metric: str) -> bool:
+    """Whether paired tests apply to ``metric`` (not to reference properties or p-values)."""
+    from .metrics import METRICS
+
+    info = METRICS.get(metric)
+    return info is None or info.compared
 
 
 def _nan(x: Any) -> float:

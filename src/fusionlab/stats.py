@@ -12,6 +12,8 @@ trial should not stop the comparison of the others.
   baseline) across trials, with a multiple-comparison correction
   (:func:`adjust_p_values`: Holm–Bonferroni by default, Benjamini–Hochberg,
   Bonferroni) and an effect size (:func:`rank_biserial`).
+* :func:`friedman_test` — the Friedman test across three or more conditions
+  (estimators, or sources such as speeds) on the trials every condition has.
 * :func:`load_trial_groups`, :func:`load_group_definitions` — BROAD's
   ``trials.json``; :func:`group_means`, :func:`group_means_table` — the
   benchmark's per-group averages (the mean over the trials of each group).
@@ -539,6 +541,63 @@ def pairwise_wilcoxon(
         PairwiseResult(a, b, w.n, w.statistic, w.p_value, float(p_adj), r, med, correction)
         for (a, b, w, r, med), p_adj in zip(raw, adjusted)
     ]
+
+
+@dataclass(frozen=True)
+class FriedmanResult:
+    """Result of :func:`friedman_test`.
+
+    Attributes
+    ----------
+    statistic:
+        Friedman's chi-square statistic (tie-corrected, as scipy computes it).
+    p_value:
+        p-value from the chi-square distribution with ``k − 1`` degrees of freedom.
+    n:
+        Number of complete blocks (trials with a non-NaN value for every condition).
+    k:
+        Number of conditions compared.
+    conditions:
+        Their names, in table order.
+    """
+
+    statistic: float
+    p_value: float
+    n: int
+    k: int
+    conditions: tuple[str, ...]
+
+
+def friedman_test(table: Mapping[str, Mapping[str, float]]) -> FriedmanResult:
+    """Friedman test of ``k >= 3`` related samples: condition → trial → value.
+
+    The blocks are the trials present, with a non-NaN value, in every condition
+    (the others are left out); the test is :func:`scipy.stats.friedmanchisquare`
+    on them. Degenerate cases never raise: fewer than two complete blocks give NaN
+    statistic and p-value; blocks whose values are all tied within every block (no
+    ranking information at all) give statistic 0.0 and p-value 1.0.
+
+    Raises
+    ------
+    ParameterError
+        Fewer than three conditions (use :func:`paired_wilcoxon` for two).
+    """
+    names = list(table)
+    if len(names) < 3:
+        raise ParameterError(f"the Friedman test needs at least three conditions, got {len(names)}",
+                             hint="compare two conditions with paired_wilcoxon")
+    common = [t for t in table[names[0]] if all(t in table[c] for c in names[1:])]
+    data = np.array([[float(table[c][t]) for c in names] for t in common], dtype=float).reshape(-1, len(names))
+    data = data[~np.any(np.isnan(data), axis=1)]
+    n = int(data.shape[0])
+    if n < 2:
+        return FriedmanResult(float("nan"), float("nan"), n, len(names), tuple(names))
+    if np.all(data == data[:, :1]):
+        return FriedmanResult(0.0, 1.0, n, len(names), tuple(names))
+    from scipy import stats
+
+    res = stats.friedmanchisquare(*data.T)
+    return FriedmanResult(float(res.statistic), float(res.pvalue), n, len(names), tuple(names))
 
 
 # -- trial groups (BROAD trials.json) -------------------------------------------------

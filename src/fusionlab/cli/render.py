@@ -79,7 +79,7 @@ def table(t: Table) -> RichTable:
     for target, metric, unit, cells in t.rows:
         if previous is not None and target != previous:
             rt.add_section()
-        rt.add_row(target.replace("_", " ") if target != previous else "", _LABELS.get(metric, metric),
+        rt.add_row(escape(target.replace("_", " ")) if target != previous else "", _LABELS.get(metric, metric),
                    _UNITS.get(unit, unit), *[f"[red]{c}[/red]" if c == "failed" else c for c in cells])
         previous = target
     return rt

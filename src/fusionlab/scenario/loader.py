@@ -217,7 +217,8 @@ def _components(ctx: _Ctx, reg: Registry, data: Mapping[str, Any], key: str, kin
 
 def _every_estimator(ctx: _Ctx, reg: Registry, table: Mapping[str, Any], key: str) -> list[ComponentSpec]:
     """``name = "*"``: every registered estimator at its defaults; an estimator with a
-    ``use_magnetometer`` parameter appears twice, labelled ``"<name> 6D"`` and ``"<name> 9D"``."""
+    ``use_magnetometer`` parameter appears twice, labelled ``"<name> 6D"`` and ``"<name> 9D"``.
+    Truth-based pseudo-estimators (``needs_truth``) are left out."""
     ctx.check_keys(table, ("name",), key)
     out = []
     for name in reg.names("estimator"):
@@ -226,6 +227,8 @@ def _every_estimator(ctx: _Ctx, reg: Registry, table: Mapping[str, Any], key: st
         except FusionlabError as exc:
             raise ctx.error(f"{key}.name", f"'*' includes {name!r}, which cannot be loaded: {exc.message}",
                             exc.hint) from None
+        if getattr(cls, "needs_truth", False):
+            continue  # a pseudo-estimator on ground truth (angle-noise) is not an estimator to compare
         if "use_magnetometer" in P.signature_params(cls):
             out.append(ComponentSpec("estimator", name, f"{name} 6D", {"use_magnetometer": False}, key))
             out.append(ComponentSpec("estimator", name, f"{name} 9D", {"use_magnetometer": True}, key))
