@@ -1,29 +1,57 @@
 """Samples per second of every registered estimator on one BROAD sample trial.
 
-Run from the repository root after installing fusionlab::
+Run from the repository root after installing fusionlab (``pip install -e .[fast]``
+for the compiled kernels)::
 
     python benchmarks/estimators.py                 # every estimator, whole trial
     python benchmarks/estimators.py --seconds 30    # only the first 30 s of the trial
+    python benchmarks/estimators.py --use-cache     # first call loads numba's cache
 
-Each estimator runs its batch path (``Estimator.estimate``) once over the same data
-(6D: gyroscope + accelerometer; 9D as well for estimators that use a magnetometer),
-and the table shows the wall time, samples per second and µs per sample, plus the
-per-sample cost of the online path (``update`` in a Python loop) on a short stretch.
-Figures depend on the machine; the machine is printed with them.
+Each estimator first runs once on a short stretch (warm-up: imports, and for
+``zhou-hu-kf`` and ``strapdown`` the numba compilation, reported separately), then
+its batch path (``Estimator.estimate``) over the same data, the best of up to five
+runs that fit in about a second (one run for slower estimators) (6D: gyroscope +
+accelerometer; 9D as well for estimators with a magnetometer switch). The table
+shows the wall time, samples per second and µs per sample, plus the per-sample cost
+of the online path (``update`` in a Python loop) on a short stretch. For the
+estimators with a compiled kernel, a ``reference`` row times the readable
+per-sample implementation (kernels off) on the first ``--reference-samples``
+samples and the line below the table gives the largest difference between the two
+outputs there. Figures depend on the machine; the machine is printed with them.
+
+By default the kernels compile into a temporary numba cache, so the compile time
+printed is a real compilation; ``--use-cache`` uses (and fills) the normal cache
+next to the kernel modules instead, as an ordinary run does.
 """
 
 from __future__ import annotations
 
 import argparse
+import atexit
+import functools
 import os
 import platform
+import shutil
+import sys
+import tempfile
 import time
+from collections.abc import Callable
 
 import numpy as np
 
 from fusionlab.data import broad_sample_trials
+from fusionlab.estimators import kernels
+from fusionlab.estimators.base import Estimator
 from fusionlab.registry import get_registry
 from fusionlab.sources.broad import load_broad_trial
+
+WARMUP_SAMPLES = 300
+
+# estimators with a compiled batch kernel: (label, factory)
+KERNEL_VARIANTS: dict[str, list[tuple[str, dict[str, object]]]] = {
+    "zhou-hu-kf": [("zhou-hu-kf", {})],
+    "strapdown": [("strapdown", {}), ("strapdown first_order", {"integration": "first_order"})],
+}
 
 
 def _machine() -> str:
@@ -39,49 +67,169 @@ def _machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}"
 
 
-def main() -> None:
+def _timed(fn: Callable[[], object]) -> tuple[float, object]:
+    t0 = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t0, out
+
+
+def _best(
+    fn: Callable[[], object], budget: float = 1.0, repeats: int = 5
+) -> tuple[float, object, int]:
+    """Best wall time of ``fn`` over up to ``repeats`` calls within about ``budget`` s
+    (one call when it takes longer), as timeit reports: the least-disturbed run."""
+    best, out = _timed(fn)
+    spent, runs = best, 1
+    while runs < repeats and spent + best < budget:
+        t, out = _timed(fn)
+        best, spent, runs = min(best, t), spent + t, runs + 1
+    return best, out, runs
+
+
+def _reference(fn: Callable[[], object]) -> tuple[float, object]:
+    """``fn`` timed with the compiled kernels switched off."""
+    saved = kernels.AVAILABLE
+    kernels.AVAILABLE = False
+    try:
+        return _timed(fn)
+    finally:
+        kernels.AVAILABLE = saved
+
+
+def _online_us(est: Estimator, gyr, acc, mag, rate: float, q0, k: int) -> float | None:
+    if not est.online:
+        return None
+    est.reset(rate, q0)
+    t0 = time.perf_counter()
+    for i in range(k):
+        est.update(gyr[i], acc[i], None if mag is None else mag[i])
+    return (time.perf_counter() - t0) / k * 1e6
+
+
+def _row(label: str, mode: str, path: str, seconds: float, n: int, online: float | None) -> str:
+    on = "n/a (offline)" if online is None else f"{online:.2f}"
+    return (f"{label:<24} {mode:<4} {path:<10} {seconds:9.3f} {n / seconds:12,.0f} "
+            f"{seconds / n * 1e6:10.3f} {on:>17}")
+
+
+def _aligned_max_diff(a: np.ndarray, b: np.ndarray) -> float:
+    sign = np.where(np.sum(a * b, axis=-1, keepdims=True) < 0.0, -1.0, 1.0)
+    return float(np.max(np.abs(a * sign - b)))
+
+
+def _kernel_cache_status() -> str:
+    """Whether the kernels were compiled or loaded from numba's cache (after a call)."""
+    hits = misses = 0
+    for name in kernels.KERNELS:
+        mod = kernels.load(name)
+        if mod is None:
+            continue
+        for disp in mod.dispatchers().values():
+            stats = disp.stats  # type: ignore[attr-defined]
+            hits += sum(stats.cache_hits.values())
+            misses += sum(stats.cache_misses.values())
+    return "loaded from cache" if hits and not misses else "compiled"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark and print its table; returns the exit status."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--trial", default="02_undisturbed_slow_rotation_B", help="BROAD sample trial stem")
     p.add_argument("--seconds", type=float, default=None, help="use only the first N seconds")
     p.add_argument("--online-samples", type=int, default=2000, help="samples for the online-path timing")
-    args = p.parse_args()
+    p.add_argument("--reference-samples", type=int, default=10000,
+                   help="samples for timing the readable reference of the kernels")
+    p.add_argument("--use-cache", action="store_true",
+                   help="use numba's normal cache (the first call may then only load it)")
+    args = p.parse_args(argv)
 
-    path = next(t for t in broad_sample_trials() if t.stem == args.trial)
-    rec = load_broad_trial(path)
+    if not args.use_cache and "numba" not in sys.modules:
+        cache_dir = tempfile.mkdtemp(prefix="fusionlab-numba-")
+        atexit.register(shutil.rmtree, cache_dir, ignore_errors=True)
+        os.environ["NUMBA_CACHE_DIR"] = cache_dir
+
+    paths = [t for t in broad_sample_trials() if t.stem == args.trial]
+    if not paths:
+        print(f"no BROAD sample trial {args.trial!r}; have: "
+              + ", ".join(t.stem for t in broad_sample_trials()), file=sys.stderr)
+        return 2
+    rec = load_broad_trial(paths[0])
     imu = rec.sensors["imu"]
     n = len(imu) if args.seconds is None else min(len(imu), int(args.seconds * rec.rate))
-    gyr, acc, mag = imu.gyr[:n], imu.acc[:n], imu.mag[:n] if imu.mag is not None else None
+    gyr, acc = imu.gyr[:n], imu.acc[:n]
+    mag = imu.mag[:n] if imu.mag is not None else None
     q0 = rec.truth.sensor_orientations["imu"][0] if rec.truth is not None else None
+    n_ref = min(args.reference_samples, n)
+    k_online = min(args.online_samples, n)
+    warm = min(WARMUP_SAMPLES, n)
     print(f"machine: {_machine()}")
-    print(f"data: BROAD {path.stem}, {n} samples at {rec.rate:.1f} Hz ({n / rec.rate:.0f} s)\n")
+    print(f"data: BROAD {paths[0].stem}, {n} samples at {rec.rate:.1f} Hz ({n / rec.rate:.0f} s)")
+    print(kernels.status())
 
     reg = get_registry()
-    header = f"{'estimator':<24} {'mode':<4} {'batch s':>9} {'samples/s':>12} {'µs/sample':>10} {'online µs/sample':>17}"
-    print(header)
-    print("-" * len(header))
+    rows: list[str] = []
+    notes: list[str] = []
+    compile_times: list[str] = []
     for comp in reg.components("estimator"):
         try:
             cls = comp.load()
-        except Exception as exc:  # noqa: BLE001
-            print(f"{comp.name:<24} failed to load: {exc}")
+        except Exception as exc:  # noqa: BLE001 - report and go on
+            rows.append(f"{comp.name:<24} failed to load: {exc}")
             continue
-        modes = [("6D", {})]
+        if getattr(cls, "needs_truth", False):
+            rows.append(f"{comp.name:<24} skipped: needs the ground truth, not sensor samples")
+            continue
+        variants: list[tuple[str, str, dict[str, object]]] = [
+            (label, "6D", params)
+            for label, params in KERNEL_VARIANTS.get(comp.name, [(comp.name, {})])
+        ]
         if "use_magnetometer" in cls.param_names():
-            modes.append(("9D", {"use_magnetometer": True}))
-        for mode, params in modes:
+            variants.append((comp.name, "9D", {"use_magnetometer": True}))
+        for label, mode, params in variants:
             est = cls(**params)
             m = mag if est.uses_magnetometer else None
-            t0 = time.perf_counter()
-            est.estimate(gyr, acc, m, rate=rec.rate, q0=q0)
-            dt = time.perf_counter() - t0
-            k = min(args.online_samples, n)
-            est.reset(rec.rate, q0)
-            t1 = time.perf_counter()
-            for i in range(k):
-                est.update(gyr[i], acc[i], None if m is None else m[i])
-            online = (time.perf_counter() - t1) / k
-            print(f"{comp.name:<24} {mode:<4} {dt:9.2f} {n / dt:12,.0f} {dt / n * 1e6:10.2f} {online * 1e6:17.2f}")
+            run_all = functools.partial(est.estimate, gyr, acc, m, rate=rec.rate, q0=q0)
+            try:
+                first, _ = _timed(functools.partial(
+                    est.estimate, gyr[:warm], acc[:warm], None if m is None else m[:warm],
+                    rate=rec.rate, q0=q0))
+                dt, out, _ = _best(run_all)
+            except Exception as exc:  # noqa: BLE001 - report and go on
+                rows.append(f"{label:<24} {mode:<4} failed: {type(exc).__name__}: {exc}")
+                continue
+            has_kernel = comp.name in KERNEL_VARIANTS
+            path = ("kernel" if kernels.AVAILABLE else "reference") if has_kernel else "batch"
+            online = _online_us(est, gyr, acc, m, rec.rate, q0, k_online)
+            rows.append(_row(label, mode, path, dt, n, online))
+            if has_kernel and kernels.AVAILABLE:
+                compile_times.append(f"{label} {first:.2f} s")
+                dt_ref, ref = _reference(functools.partial(
+                    est.estimate, gyr[:n_ref], acc[:n_ref], rate=rec.rate, q0=q0))
+                rows.append(_row(label, mode, "reference", dt_ref, n_ref, online))
+                diff = _aligned_max_diff(np.asarray(out)[:n_ref], np.asarray(ref))
+                notes.append(f"{label}: kernel vs reference on the first {n_ref} samples: "
+                             f"max abs difference {diff:.2e}; "
+                             f"speed-up {dt_ref / n_ref / (dt / n):,.0f}x")
+
+    if compile_times:
+        print(f"kernel first call ({_kernel_cache_status()}, {warm} samples): "
+              + ", ".join(compile_times))
+    print()
+    header = (f"{'estimator':<24} {'mode':<4} {'path':<10} {'batch s':>9} {'samples/s':>12} "
+              f"{'µs/sample':>10} {'online µs/sample':>17}")
+    print(header)
+    print("-" * len(header))
+    for row in rows:
+        print(row)
+    if notes:
+        print()
+        for note in notes:
+            print(note)
+    print(f"\n(batch: best of up to 5 runs within 1 s, after a {warm}-sample warm-up call; "
+          f"reference rows: one run on the first {n_ref} samples; online path: the first "
+          f"{k_online} samples)")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -138,8 +138,9 @@ def test_online_loop_equals_batch(integration):
     batch = est.estimate(gyr, acc, rate=50.0)
     est.reset(50.0)
     online = np.array([est.update(g, a) for g, a in zip(gyr, acc)])
-    assert np.array_equal(online, batch)
-    assert np.array_equal(est.quaternion_, batch[-1])
+    # the batch path may run the compiled kernel, equal to round-off (test_kernels.py)
+    np.testing.assert_allclose(online, batch, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(est.quaternion_, batch[-1], rtol=0, atol=1e-9)
 
 
 def test_first_sample_is_q0_and_its_rate_is_not_integrated():

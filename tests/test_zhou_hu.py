@@ -334,9 +334,10 @@ def test_online_loop_equals_batch_and_reset_reruns_identically():
     assert np.array_equal(batch, again)
     kf.reset(rate)
     online = np.array([kf.update(g, a) for g, a in zip(gyr, acc)])
-    assert np.array_equal(online, batch)
-    assert np.array_equal(kf.bias_, bias_batch)
-    assert np.array_equal(kf.lin_acc_, lin_batch)
+    # the batch path may run the compiled kernel, equal to round-off (test_kernels.py)
+    np.testing.assert_allclose(online, batch, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(kf.bias_, bias_batch, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(kf.lin_acc_, lin_batch, rtol=0, atol=1e-9)
     assert np.allclose(np.linalg.norm(batch, axis=1), 1.0)
 
 

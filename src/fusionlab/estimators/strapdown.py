@@ -46,6 +46,7 @@ from numpy.typing import NDArray
 
 from .. import quaternion as quat
 from ..errors import InputDataError, ParameterError
+from . import kernels
 from .base import Estimator
 
 FloatArray = NDArray[np.float64]
@@ -118,7 +119,10 @@ class Strapdown(Estimator):
     """Gyroscope integration from the initial orientation.
 
     The accelerometer is used only when ``q0`` is ``None``, for the initial
-    inclination (yaw 0); the magnetometer is never used.
+    inclination (yaw 0); the magnetometer is never used. :meth:`estimate` runs a
+    compiled kernel when numba is installed (``fusionlab[fast]``;
+    :mod:`fusionlab.estimators.kernels`), with the results of the per-sample
+    reference to round-off; ``update`` is always the reference.
 
     Parameters
     ----------
@@ -174,3 +178,16 @@ class Strapdown(Estimator):
                 q = -q
             self.quaternion_ = q
         return self.quaternion_
+
+    def _estimate_batch(
+        self, gyr: FloatArray, acc: FloatArray, mag: FloatArray | None
+    ) -> FloatArray:
+        # the compiled kernel when numba is there (same numbers), else the reference loop
+        kernel = kernels.load("strapdown_kernel")
+        if kernel is None:
+            return super()._estimate_batch(gyr, acc, mag)
+        q_first = self._update(gyr[0], acc[0], None, True)
+        out = kernel.integrate(gyr, q_first, self._dt, exact=self._exact)
+        self.quaternion_ = out[-1].copy()
+        self._matrix = quat.to_matrix(self.quaternion_)
+        return out

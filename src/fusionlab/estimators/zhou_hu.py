@@ -133,6 +133,7 @@ from numpy.typing import NDArray
 from .. import quaternion as quat
 from ..errors import InputDataError, ParameterError
 from ..validation import check_bool, check_number, check_positive
+from . import kernels
 from .base import Estimator
 from .strapdown import exact_step, skew
 
@@ -370,6 +371,10 @@ class ZhouHuKF(Estimator):
     doi:10.1109/TIM.2009.2025065; H. J. Luinge and P. H. Veltink, Med. Biol. Eng.
     Comput. 43:273-282, 2005.
 
+    :meth:`estimate` runs a compiled kernel when numba is installed
+    (``fusionlab[fast]``; :mod:`fusionlab.estimators.kernels`), with the results
+    of the per-sample reference to round-off; ``update`` is always the reference.
+
     Parameters
     ----------
     gyr_noise:
@@ -493,3 +498,19 @@ class ZhouHuKF(Estimator):
         )
         self.quaternion_ = q
         return q
+
+    def _estimate_batch(
+        self, gyr: FloatArray, acc: FloatArray, mag: FloatArray | None
+    ) -> FloatArray:
+        # the compiled kernel when numba is there (same numbers), else the reference loop
+        kernel = kernels.load("zhou_hu_kernel")
+        kw = self._step_kwargs
+        if kernel is None or not kernel.supports(self._proc_cov, kw["max_updates"]):
+            return super()._estimate_batch(gyr, acc, mag)
+        q_first = _initial_orientation(acc[0]) if self._q0 is None else self._q0.copy()
+        out, self.bias_, self.lin_acc_, self.iterations_ = kernel.filter_batch(
+            gyr, acc, q_first, self.bias_, self.lin_acc_, dt=self._dt,
+            proc_cov=self._proc_cov, **kw,
+        )
+        self.quaternion_ = out[-1].copy()
+        return out

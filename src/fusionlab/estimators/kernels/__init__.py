@@ -1,0 +1,86 @@
+"""Compiled batch kernels for fusionlab's own estimators (optional, numba).
+
+The readable estimators (:mod:`fusionlab.estimators.zhou_hu`,
+:mod:`fusionlab.estimators.strapdown`) are the reference implementations. Their
+batch path (``Estimator.estimate``) runs a compiled kernel from this package when
+numba is installed (``pip install fusionlab[fast]``) and otherwise the reference
+per-sample loop, with the same numbers either way: ``tests/test_kernels.py``
+checks every kernel against its reference to 1e-9 in the quaternion components.
+The online path (``reset``/``update``) always runs the reference.
+
+Nothing here imports numba when fusionlab is imported: :data:`AVAILABLE` only
+looks for the package, and a kernel module (which imports numba and compiles on
+its first call, caching the machine code next to the module) is imported by
+:func:`load` when an estimator first needs it.
+
+Set the environment variable ``FUSIONLAB_NO_KERNELS=1`` (before fusionlab is
+imported) to run the reference everywhere, for example to time it.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import os
+import warnings
+from types import ModuleType
+
+__all__ = ["AVAILABLE", "KERNELS", "REASON", "load", "status"]
+
+#: Kernel modules of this package, by name.
+KERNELS = ("zhou_hu_kernel", "strapdown_kernel")
+
+
+def _probe() -> tuple[bool, str]:
+    if os.environ.get("FUSIONLAB_NO_KERNELS", "").strip() not in ("", "0"):
+        return False, "disabled by FUSIONLAB_NO_KERNELS"
+    if importlib.util.find_spec("numba") is None:
+        return False, "numba is not installed (pip install 'fusionlab[fast]')"
+    return True, ""
+
+
+#: True when the estimators' batch paths use the compiled kernels. Tests and tools
+#: may set it to False to force the reference implementation.
+AVAILABLE: bool
+#: Why the kernels are not in use ("" when they are).
+REASON: str
+AVAILABLE, REASON = _probe()
+
+
+def load(name: str) -> ModuleType | None:
+    """The kernel module ``name`` (one of :data:`KERNELS`), or ``None`` if not in use.
+
+    The first call imports numba. If that import fails (a numba build that does
+    not match the installed numpy, for example), a warning names the cause,
+    :data:`AVAILABLE` becomes False and every estimator keeps to its reference.
+    """
+    global AVAILABLE, REASON
+    if name not in KERNELS:
+        raise ValueError(f"unknown kernel module {name!r}; known: {', '.join(KERNELS)}")
+    if not AVAILABLE:
+        return None
+    try:
+        return importlib.import_module(f"{__name__}.{name}")
+    except ImportError as exc:
+        AVAILABLE = False
+        REASON = f"importing numba failed: {exc}"
+        warnings.warn(
+            f"fusionlab's compiled kernels are off ({REASON}); using the reference "
+            "implementations (same results, slower)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return None
+
+
+def status() -> str:
+    """One line saying whether the kernels are in use, for tools and benchmarks."""
+    if not AVAILABLE:
+        return f"compiled kernels: off ({REASON}); batch paths run the reference"
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        numba_version = version("numba")
+    except PackageNotFoundError:
+        numba_version = "unknown version"
+    return f"compiled kernels: on (numba {numba_version})"
