@@ -120,3 +120,17 @@ def test_printed_paired_table_shows_holm_adjusted_p(registry):
     row = next(r for r in table.rows if r[1] == "rms_inclination")
     assert row[3][table.columns.index("b")].startswith(f"{tests['b']['p_holm']:.3g}")
     assert tests["b"]["p_holm"] >= tests["b"]["p_value"]
+
+
+def test_each_subjects_recording_reports_the_seed_it_was_made_with():
+    from fusionlab.runner import plan_scenario, run_scenario
+    from fusionlab.scenario import parse_scenario
+
+    sc = parse_scenario({"scenario": {"name": "t", "repetitions": 2, "seed": 3},
+                         "sources": [{"name": "synthetic-arm",
+                                      "params": {"motion": "reach", "duration": 4.0, "subjects": ["S1", "S4"]}}],
+                         "estimators": [{"name": "strapdown"}], "body_model": {"name": "upper-limb"}})
+    seeds = plan_scenario(sc).seeds
+    got = [(o.trial, o.seed) for o in run_scenario(sc)]
+    assert got == [("reach/S1/rep00", seeds[0]), ("reach/S1/rep01", seeds[1]),
+                   ("reach/S4/rep00", seeds[0]), ("reach/S4/rep01", seeds[1])]

@@ -26,8 +26,39 @@ from .errors import InputDataError
 FloatArray = NDArray[np.float64]
 
 
+def _frozen(a: Any) -> bool:
+    """True for a float64 array that nobody can write to (down to the memory that owns it)."""
+    if type(a) is not np.ndarray or a.dtype != np.float64:
+        return False
+    x: Any = a
+    while isinstance(x, np.ndarray):
+        if x.flags.writeable:
+            return False
+        if x.base is None:
+            return True
+        x = x.base
+    return False  # a view of a foreign buffer (bytes, mmap, …): it could change under us
+
+
+def hand_over(a: np.ndarray) -> np.ndarray:
+    """Freeze ``a`` (and the arrays it views) so that a recording takes it without a copy.
+
+    For loaders that build an array nobody else holds: a recording copies every
+    array it is given, unless the array is already read-only all the way down to
+    the memory that owns it (a frozen array cannot change behind the recording's
+    back, so sharing it is safe). Returns ``a``.
+    """
+    x: Any = a
+    while isinstance(x, np.ndarray):
+        x.flags.writeable = False
+        x = x.base
+    return a
+
+
 def _frozen_array(a: Any, name: str, shape_tail: tuple[int, ...], n: int | None) -> FloatArray:
-    arr = np.array(a, dtype=float)  # always a copy, so the recording owns its data
+    # a copy, so the recording owns its data, unless it is frozen already (shared, one copy
+    # in memory: a loader's handed-over arrays, another recording's arrays or slices of them)
+    arr = a if _frozen(a) else np.array(a, dtype=float)
     if arr.ndim != 1 + len(shape_tail) or arr.shape[1:] != shape_tail:
         expect = "(N" + "".join(f", {d}" for d in shape_tail) + ")"
         raise InputDataError(f"{name} must have shape {expect}, got {arr.shape}")
@@ -97,6 +128,10 @@ class ImuData:
     def __len__(self) -> int:
         return int(self.time.shape[0])
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # through the constructor, so that the unpickled arrays are frozen again (and not copied)
+        return (_rebuild, (type(self), (self.time, self.gyr, self.acc, self.mag, self.placement)))
+
 
 @dataclass(frozen=True, eq=False)
 class GroundTruth:
@@ -136,9 +171,9 @@ class GroundTruth:
             object.__setattr__(self, "valid", v)
 
     def __reduce__(self) -> tuple[Any, ...]:
-        # mapping proxies do not pickle; rebuild through the constructor
-        return (type(self), (dict(self.sensor_orientations), dict(self.segment_orientations),
-                             dict(self.joint_positions), self.valid))
+        # mapping proxies do not pickle; rebuild through the constructor (without copies)
+        return (_rebuild, (type(self), (dict(self.sensor_orientations), dict(self.segment_orientations),
+                                        dict(self.joint_positions), self.valid)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -210,3 +245,15 @@ class Recording:
     def duration(self) -> float:
         """Seconds covered by the samples (N / rate)."""
         return self.n_samples / self.rate
+
+
+def _rebuild(cls: type, args: tuple[Any, ...]) -> Any:
+    """Unpickle an :class:`ImuData` or :class:`GroundTruth`: the fresh arrays are handed over."""
+    def own(v: Any) -> Any:
+        if isinstance(v, np.ndarray) and v.dtype == np.float64:
+            return hand_over(v)
+        if isinstance(v, dict):
+            return {k: own(x) for k, x in v.items()}
+        return v
+
+    return cls(*(own(a) for a in args))

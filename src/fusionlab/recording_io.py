@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputDataError
-from .recording import GroundTruth, ImuData, Recording, SensorPlacement
+from .recording import GroundTruth, ImuData, Recording, SensorPlacement, hand_over
 
 FORMAT_NAME = "fusionlab.recording"
 FORMAT_VERSION = 1
@@ -236,7 +236,9 @@ class _Archive:
         ):
             expect = "(" + ", ".join([str(n) if n is not None else "N", *map(str, tail)]) + ")"
             raise self.error(f"wrong shape {arr.shape}, expected {expect}", key)
-        return arr
+        # each access decompresses a fresh array that only we hold: the recording takes it
+        # as it is instead of copying it (one copy of the data in memory, not two)
+        return hand_over(arr)
 
 
 def _placement_from(obj: Any, arc: _Archive, key: str) -> SensorPlacement | None:

@@ -6,6 +6,10 @@ nothing. An estimator or body model that raises is reported as a failed outcome
 with its reason and the run goes on with the others; a source that fails while
 producing a recording fails the runs that needed it.
 
+Where the runs are computed is an executor's business (:mod:`fusionlab.executors`:
+this process by default, a process pool, Dask); the outcomes are the same and
+come in the same order whichever runs them.
+
 Seeds: repetition ``i`` of a stochastic source gets
 :func:`repetition_seed` ``(scenario.seed, i)``, the same for every source, so the
 sources of one scenario are paired by repetition.
@@ -16,6 +20,8 @@ from __future__ import annotations
 import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, replace
+from functools import partial
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,6 +33,9 @@ from .metrics import MetricValue, evaluate_arm, evaluate_orientations
 from .recording import GroundTruth, Recording
 from .registry import Registry, get_registry
 from .scenario.model import ComponentSpec, Scenario
+
+if TYPE_CHECKING:
+    from .executors import Executor, Ready, Task
 
 FloatArray = NDArray[np.float64]
 
@@ -112,12 +121,30 @@ def initial_orientation(recording: Recording, sensor: str, mode: str) -> FloatAr
 
 
 def estimate_sensors(estimator: object, recording: Recording, mode: str) -> dict[str, FloatArray]:
-    """Run one estimator over each sensor of a recording; sensor name -> (N, 4)."""
+    """Run one estimator over each sensor of a recording; sensor name -> (N, 4).
+
+    A pseudo-estimator that works on ground truth (class attribute
+    ``needs_truth = True``, such as ``angle-noise``) is given the whole recording
+    through its ``estimate_recording(recording)`` method instead, and ``mode`` (the
+    initial orientation) does not apply to it; its output is checked the same way.
+    """
+    from_truth: Mapping[str, FloatArray] | None = None
+    if getattr(estimator, "needs_truth", False):
+        if recording.truth is None:
+            raise InputDataError(f"{type(estimator).__name__} needs ground truth, and recording "
+                                 f"{recording.name!r} has none")
+        from_truth = estimator.estimate_recording(recording)  # type: ignore[attr-defined]
+        missing = [name for name in recording.sensors if name not in from_truth]
+        if missing:
+            raise FusionlabError(f"returned no orientations for sensor(s) {', '.join(map(repr, missing))}")
     out = {}
     for name, imu in recording.sensors.items():
-        q0 = initial_orientation(recording, name, mode)
-        mag = imu.mag if getattr(estimator, "uses_magnetometer", False) else None
-        q = estimator.estimate(imu.gyr, imu.acc, mag, rate=recording.rate, q0=q0)  # type: ignore[attr-defined]
+        if from_truth is not None:
+            q = from_truth[name]
+        else:
+            q0 = initial_orientation(recording, name, mode)
+            mag = imu.mag if getattr(estimator, "uses_magnetometer", False) else None
+            q = estimator.estimate(imu.gyr, imu.acc, mag, rate=recording.rate, q0=q0)  # type: ignore[attr-defined]
         q = np.asarray(q, dtype=float)
         if q.shape != (len(imu), 4):
             raise FusionlabError(f"returned an array of shape {q.shape} for sensor {name!r}, "
@@ -185,6 +212,9 @@ def evaluate_run(recording: Recording, sensor_q: Mapping[str, FloatArray],
         placement = recording.sensors[name].placement
         by_segment[placement.segment if placement is not None else name] = q
     n_static = max(recording.static_samples, 1)
+    adopt = getattr(body_model, "adopt_recording", None)
+    if adopt is not None:  # e.g. the measured segment lengths in recording.meta
+        adopt(recording)
     body_model.calibrate({seg: q[:n_static] for seg, q in by_segment.items()})  # type: ignore[attr-defined]
     pose = body_model.solve(by_segment, rate=recording.rate)  # type: ignore[attr-defined]
     return evaluate_arm(
@@ -194,10 +224,131 @@ def evaluate_run(recording: Recording, sensor_q: Mapping[str, FloatArray],
 
 
 def run_scenario(scenario: Scenario, *, registry: Registry | None = None,
-                 plan: Plan | None = None) -> Iterator[RunOutcome]:
-    """Yield one :class:`RunOutcome` per estimator × recording, in a fixed order."""
+                 plan: Plan | None = None,
+                 executor: Executor | str | None = None) -> Iterator[RunOutcome]:
+    """Yield one :class:`RunOutcome` per estimator × recording, in a fixed order.
+
+    The order is the serial one — source by source, recording by recording, the
+    estimators in scenario order — whatever ``executor`` runs the runs, so the
+    outcomes (every field but ``seconds``) do not depend on the executor or its
+    number of workers.
+
+    Parameters
+    ----------
+    scenario:
+        What to run.
+    registry:
+        Component registry (default: the process-wide one). With a non-serial
+        executor the components it resolves travel to the workers by pickling
+        (by reference: their classes must be importable there); one that cannot
+        is refused with a :class:`~fusionlab.errors.ParameterError` before
+        anything runs.
+    plan:
+        Its plan (default: :func:`plan_scenario`).
+    executor:
+        A :class:`~fusionlab.executors.Executor`, an ``--executor`` spelling
+        (:func:`~fusionlab.executors.parse_executor`) or ``None`` for the serial
+        executor. One that is not started yet is started here and shut down when
+        the generator finishes or is closed.
+
+    Recordings are produced by the sources in this process, lazily: at most
+    :attr:`~fusionlab.executors.Executor.default_in_flight` runs (two per worker)
+    are submitted and unfinished at a time, so a sweep keeps only a few
+    recordings alive. A run that raises in a worker is a failed outcome with the
+    reason, as in this process; so is a run whose worker died. On
+    :class:`KeyboardInterrupt` queued runs are cancelled and the finished ones are
+    still yielded before the interrupt propagates.
+    """
+    from .executors import SerialExecutor, ordered_map, parse_executor
+
     reg = registry or get_registry()
     plan = plan or plan_scenario(scenario, reg)
+    if executor is None:
+        ex: Executor = SerialExecutor()
+    elif isinstance(executor, str):
+        ex = parse_executor(executor)
+    else:
+        ex = executor
+    jobs = tuple(_job(reg, scenario, spec) for spec in scenario.estimators)
+    owned = not ex.started
+    if not ex.in_process:
+        ex.check_portable(jobs, "the scenario's estimators and body model (as resolved by the registry)")
+    if owned:
+        ex.start()
+    clean = False
+    try:
+        if not ex.in_process:
+            _check_workers(ex, jobs)
+        for outcomes in ordered_map(ex, _tasks(reg, scenario, plan, jobs, ex)):
+            yield from outcomes
+        clean = True
+    finally:
+        if owned:
+            ex.shutdown(cancel=not clean)
+
+
+@dataclass(frozen=True)
+class _Job:
+    """Everything needed to run one estimator of a scenario on a recording (picklable)."""
+
+    label: str
+    estimator: type | None
+    params: Mapping[str, Any]
+    body: type | None
+    body_params: Mapping[str, Any] | None  # None: no body model
+    error: str | None  # why the estimator or its body model could not be loaded
+    initial_orientation: str
+    alignment: str
+    metrics: tuple[str, ...]
+
+
+def _job(reg: Registry, scenario: Scenario, spec: ComponentSpec) -> _Job:
+    body_spec = scenario.body_model_for(spec)
+    est_cls = body_cls = None
+    error = None
+    try:
+        est_cls = reg.load(spec.kind, spec.name)  # type: ignore[arg-type]
+        if body_spec is not None:
+            body_cls = reg.load(body_spec.kind, body_spec.name)  # type: ignore[arg-type]
+    except Exception as exc:  # noqa: BLE001 - the estimator's runs fail with this reason
+        error = describe_error(exc)
+    return _Job(spec.label, est_cls, dict(spec.params), body_cls,
+                dict(body_spec.params) if body_spec is not None else None, error,
+                scenario.initial_orientation, scenario.reference_alignment,
+                tuple(scenario.metrics))
+
+
+def _accept(jobs: tuple[_Job, ...]) -> int:
+    return len(jobs)
+
+
+def _check_workers(ex: Executor, jobs: tuple[_Job, ...]) -> None:
+    """Refuse, before the sweep, workers that cannot load the scenario's components."""
+    try:
+        ex.submit(_accept, jobs).result()
+    except Exception as exc:
+        raise FusionlabError(
+            f"the workers of the {ex.describe()} executor cannot load the scenario's "
+            f"components: {describe_error(exc)}",
+            where="executor",
+            hint="install fusionlab and the plugins the scenario uses where the workers run, "
+            "or use the serial executor",
+        ) from exc
+
+
+def _tasks(reg: Registry, scenario: Scenario, plan: Plan, jobs: tuple[_Job, ...],
+           ex: Executor) -> Iterator[Task | Ready]:
+    """The runs as executor tasks, in the fixed order; recordings pulled one at a time."""
+    from .executors import Ready, Task
+
+    mode = ex.task_granularity
+    if mode == "auto":  # whole recordings once they are plenty to keep every worker busy
+        recordings = plan.total // max(1, len(jobs))
+        mode = "recording" if recordings >= 4 * ex.workers else "run"
+    if ex.in_process or mode == "run":
+        chunks = [(j,) for j in jobs]
+    else:
+        chunks = [jobs]
     for src_spec in scenario.sources:
         source = _instantiate(reg, src_spec)
         seeds = list(plan.seeds)
@@ -213,32 +364,65 @@ def run_scenario(scenario: Scenario, *, registry: Registry | None = None,
                 break
             except Exception as exc:  # noqa: BLE001 - a failing source fails its own runs only
                 reason = f"source {src_spec.label!r} failed: {describe_error(exc)}"
-                for rep in range(produced, n_expected):
-                    for est_spec in scenario.estimators:
-                        yield RunOutcome(src_spec.label, f"#{rep}", rep, None, est_spec.label, error=reason)
+                yield Ready([RunOutcome(src_spec.label, f"#{rep}", rep, None, j.label, error=reason)
+                             for rep in range(produced, n_expected) for j in jobs])
                 break
-            for est_spec in scenario.estimators:
-                yield _run_one(reg, scenario, src_spec.label, recording, produced, seed, est_spec)
+            if stochastic and isinstance(recording.meta.get("seed"), int):
+                # a source that makes several recordings per seed (simulated subjects) says which
+                seed = int(recording.meta["seed"])
+            run = _RunKey(src_spec.label, recording.name, produced, seed,
+                          tuple(str(g) for g in recording.meta.get("groups", ())))
+            shared = recording if ex.in_process else ex.put(recording)
+            del recording  # from here on only the tasks hold it
+            for chunk in chunks:
+                yield Task(_run_jobs, (chunk, run, shared), fallback=partial(_lost, chunk, run))
+            del shared
             produced += 1
 
 
-def _run_one(reg: Registry, scenario: Scenario, source: str, recording: Recording, rep: int,
-             seed: int | None, est_spec: ComponentSpec) -> RunOutcome:
+@dataclass(frozen=True)
+class _RunKey:
+    """The identity of one recording's runs (what an outcome reports besides metrics)."""
+
+    source: str
+    trial: str
+    repetition: int
+    seed: int | None
+    groups: tuple[str, ...]
+
+
+def _run_jobs(jobs: tuple[_Job, ...], run: _RunKey, recording: Recording) -> list[RunOutcome]:
+    """The task a worker runs: each job on the recording, in order."""
+    return [_run_one(job, run, recording) for job in jobs]
+
+
+def _lost(jobs: tuple[_Job, ...], run: _RunKey, exc: BaseException) -> list[RunOutcome]:
+    """Failed outcomes for a task that did not return (its worker died, its data did not arrive)."""
+    reason = f"worker failed: {describe_error(exc)}"
+    return [RunOutcome(run.source, run.trial, run.repetition, run.seed, job.label, error=reason,
+                       groups=run.groups) for job in jobs]
+
+
+def _run_one(job: _Job, run: _RunKey, recording: Recording) -> RunOutcome:
     start = time.perf_counter()
-    groups = tuple(str(g) for g in recording.meta.get("groups", ()))
+
+    def failed(reason: str) -> RunOutcome:
+        return RunOutcome(run.source, run.trial, run.repetition, run.seed, job.label, error=reason,
+                          seconds=time.perf_counter() - start, groups=run.groups)
+
+    if job.error is not None:
+        return failed(job.error)
     try:
-        estimator = _instantiate(reg, est_spec)
-        sensor_q = estimate_sensors(estimator, recording, scenario.initial_orientation)
-        body_spec = scenario.body_model_for(est_spec)
-        body = _instantiate(reg, body_spec) if body_spec is not None else None
-        metrics = evaluate_run(recording, sensor_q, body, alignment=scenario.reference_alignment)
+        estimator = job.estimator(**job.params)  # type: ignore[misc]
+        sensor_q = estimate_sensors(estimator, recording, job.initial_orientation)
+        body = job.body(**job.body_params) if job.body is not None else None  # type: ignore[arg-type]
+        metrics = evaluate_run(recording, sensor_q, body, alignment=job.alignment)
     except Exception as exc:  # noqa: BLE001 - reported in the table, never fatal
-        return RunOutcome(source, recording.name, rep, seed, est_spec.label, error=describe_error(exc),
-                          seconds=time.perf_counter() - start, groups=groups)
-    if scenario.metrics:
-        metrics = [m for m in metrics if m.metric in scenario.metrics]
-    return RunOutcome(source, recording.name, rep, seed, est_spec.label, tuple(metrics),
-                      seconds=time.perf_counter() - start, groups=groups)
+        return failed(describe_error(exc))
+    if job.metrics:
+        metrics = [m for m in metrics if m.metric in job.metrics]
+    return RunOutcome(run.source, run.trial, run.repetition, run.seed, job.label, tuple(metrics),
+                      seconds=time.perf_counter() - start, groups=run.groups)
 
 
 def describe_error(exc: BaseException) -> str:

@@ -55,6 +55,7 @@ naming the line. Reference cells that are empty/NaN/zero mark the sample invalid
 
 from __future__ import annotations
 
+import codecs
 import csv
 import glob
 import math
@@ -64,13 +65,13 @@ import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from difflib import get_close_matches
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Self
 
 import numpy as np
 
 from ..errors import InputDataError, ParameterError
 from ..quaternion import normalize
-from ..recording import GroundTruth, ImuData, Recording, SensorPlacement
+from ..recording import GroundTruth, ImuData, Recording, SensorPlacement, hand_over
 from ..recording_io import load_recording
 from ..validation import check_bool
 from .base import Source
@@ -544,145 +545,126 @@ class ReplaySource(Source):
 
     def _load_table(self, f: Path) -> Recording:
         where = str(f)
-        try:
-            text = f.read_text(encoding="utf-8-sig")
-        except UnicodeDecodeError as exc:
-            raise InputDataError(
-                f"not a UTF-8 text table (byte {exc.start})",
-                where=where,
-                hint="set format = 'npz' if this is a recording archive",
-            ) from exc
-        except OSError as exc:
-            raise InputDataError(f"cannot read the file ({exc})", where=where) from exc
-        lines = text.splitlines()
-        ends_with_newline = text.endswith(("\n", "\r"))
+        with _LineReader(f, where) as reader:
+            # the header: after header_rows lines, and any blank ones
+            banner = reader.take(self.header_rows)
+            header_text = reader.next()
+            while header_text is not None and not header_text.strip():
+                header_text = reader.next()
+            if header_text is None:
+                raise InputDataError(
+                    f"no header line after skipping header_rows={self.header_rows} "
+                    f"(the file has {reader.count} lines)",
+                    where=where,
+                )
+            h = reader.count - 1  # 0-based index of the header line
+            header_line = h + 1  # 1-based
+            delim = self._resolve_delimiter(header_text)
 
-        h = self.header_rows
-        while h < len(lines) and not lines[h].strip():
-            h += 1
-        if h >= len(lines):
-            raise InputDataError(
-                f"no header line after skipping header_rows={self.header_rows} "
-                f"(the file has {len(lines)} lines)",
-                where=where,
-            )
-        header_line = h + 1  # 1-based
-        delim = self._resolve_delimiter(lines[h])
+            def split(rows: list[str]) -> list[list[str]]:
+                if delim == "whitespace":
+                    return [r.split() for r in rows]
+                return [[c.strip() for c in row] for row in csv.reader(rows, delimiter=delim)]
 
-        def split(rows: list[str]) -> list[list[str]]:
-            if delim == "whitespace":
-                return [r.split() for r in rows]
-            return [[c.strip() for c in row] for row in csv.reader(rows, delimiter=delim)]
-
-        header = split([lines[h]])[0]
-        data: list[tuple[int, list[str]]] = [
-            (header_line + 1 + i, row)
-            for i, row in enumerate(split(lines[h + 1 :]))
-            if any(c for c in row)
-        ]
-        if not data:
+            header = split([header_text])[0]
+            try:
+                mapping, positions = self._layout(header, where, header_line, header_text, delim)
+                layout_error: InputDataError | None = None
+            except InputDataError as exc:  # reported after "no data lines", as it always was
+                mapping, positions, layout_error = {}, {}, exc
+            blocks = {_TIME_BLOCK: [self.time_column]} if self.time_column else {}
+            blocks.update(mapping)
+            # the data lines stream through, TABLE_CHUNK_ROWS at a time: never the whole text
+            scan = _TableScan(reader.take, split, positions, blocks, self.valid_column,
+                              _line_count(f) - reader.count)
+            ends_with_newline = reader.ends_with_newline
+        if scan.n == 0:
             raise InputDataError(
                 f"no data lines after the header (line {header_line})", where=where
             )
+        if layout_error is not None:
+            raise layout_error
 
-        mapping = self._mapping_for(header, where, header_line, lines[h], delim)
-        positions: dict[str, int] = {}
-        for name in [self.time_column] if self.time_column else []:
-            positions[name] = self._find_column(
-                name, "time_column", header, where, header_line, lines[h], delim
-            )
-        for key, names in mapping.items():
-            for name in names:
-                positions[name] = self._find_column(
-                    name, f"columns[{key!r}]", header, where, header_line, lines[h], delim
-                )
-        if self.valid_column is not None:
-            if not any(k.endswith(".quat") for k in mapping):
-                raise InputDataError(
-                    f"valid_column {self.valid_column!r} marks reference samples, but no "
-                    "reference ('<sensor>.quat') columns are mapped",
-                    where=where,
-                )
-            positions[self.valid_column] = self._find_column(
-                self.valid_column, "valid_column", header, where, header_line, lines[h], delim
-            )
+        def line(i: int) -> int:
+            return header_line + 1 + int(scan.rows[i])
+
+        def cell(i: int, name: str) -> str:
+            # for messages only: the row is read again from the file
+            row = split([_line_at(f, where, h + 1 + int(scan.rows[i]))])[0]
+            j = positions[name]
+            return row[j] if j < len(row) else ""
 
         # a last line cut short without a line break is a truncated file: drop that row
         truncated: dict[str, Any] | None = None
         if not ends_with_newline:
-            lineno, row = data[-1]
+            lineno = line(scan.n - 1)
+            row = scan.last_row
             short = len(row) < len(header)
-            malformed = False
-            for j in positions.values():
-                cell = row[j] if j < len(row) else ""
-                try:
-                    float(cell)
-                except ValueError:
-                    malformed = True
+            malformed = not all(_parses(row[j] if j < len(row) else "") for j in positions.values())
             if short or malformed:
                 truncated = {"line": lineno, "fields": len(row), "expected": len(header)}
-                data.pop()
+                scan.drop_last()
                 warnings.warn(
                     f"{where}: the last line (line {lineno}, {len(row)} of {len(header)} "
                     "fields) has no line break and is cut short or malformed (a truncated "
-                    f"file?); it is dropped, {len(data)} complete row(s) kept",
+                    f"file?); it is dropped, {scan.n} complete row(s) kept",
                     ReplayFormatWarning,
                     stacklevel=4,
                 )
-                if not data:
+                if scan.n == 0:
                     raise InputDataError(
                         f"no complete data line after the header (line {header_line})",
                         where=where,
                     )
 
         need = max(positions.values()) + 1
-        for lineno, row in data:
-            if len(row) < need:
-                missing = [n for n, j in positions.items() if j >= len(row)]
+        short_rows = np.flatnonzero(scan.lengths < need)
+        if short_rows.size:
+            i = int(short_rows[0])
+            fields = int(scan.lengths[i])
+            missing = [nm for nm, j in positions.items() if j >= fields]
+            raise InputDataError(
+                f"line {line(i)} has {fields} fields; column {missing[0]!r} is field "
+                f"{positions[missing[0]] + 1}",
+                where=where,
+            )
+
+        def check(name: str, allow_nan: bool) -> None:
+            """Raise for the first cell of a column that is not a number (as read)."""
+            first = scan.bad.get(name)
+            empty = scan.empty.get(name)
+            if not allow_nan and empty is not None and (first is None or empty < first[0]):
+                first = (empty, "")
+            if first is not None:
+                i, text = first
                 raise InputDataError(
-                    f"line {lineno} has {len(row)} fields; column {missing[0]!r} is field "
-                    f"{positions[missing[0]] + 1}",
+                    f"line {line(i)}, column {name!r}: {text!r} is not a number",
                     where=where,
+                    hint="decimal commas are not supported" if "," in text else None,
                 )
 
-        def column(name: str, allow_nan: bool) -> np.ndarray:
-            j = positions[name]
-            cells = [row[j] for _, row in data]
-            try:
-                values = np.array(cells, dtype=float)
-            except ValueError:
-                values = np.empty(len(cells))
-                for i, cell in enumerate(cells):
-                    if cell == "" and allow_nan:
-                        values[i] = np.nan
-                        continue
-                    try:
-                        values[i] = float(cell)
-                    except ValueError:
-                        hint = "decimal commas are not supported" if "," in cell else None
-                        raise InputDataError(
-                            f"line {data[i][0]}, column {name!r}: {cell!r} is not a number",
-                            where=where,
-                            hint=hint,
-                        ) from None
-            if not allow_nan and not np.all(np.isfinite(values)):
+        def column(name: str) -> np.ndarray:  # the time column
+            check(name, allow_nan=False)
+            values = scan.block(_TIME_BLOCK)[:, 0]
+            if not np.all(np.isfinite(values)):
                 i = int(np.argmax(~np.isfinite(values)))
                 raise InputDataError(
-                    f"line {data[i][0]}, column {name!r}: {cells[i]!r} is not a finite number",
+                    f"line {line(i)}, column {name!r}: {cell(i, name)!r} is not a finite number",
                     where=where,
                 )
             return values
 
-        def block(key: str, scale: float = 1.0, allow_nan: bool = False) -> np.ndarray:
-            cols = [column(name, allow_nan) for name in mapping[key]]
-            out = np.stack(cols, axis=1)
-            return out * scale if scale != 1.0 else out
+        def block(key: str) -> np.ndarray:
+            for name in mapping[key]:
+                check(name, allow_nan=True)
+            return scan.block(key)
 
-        n = len(data)
-        line_numbers = [ln for ln, _ in data]
-        banner_rate = self._banner_rate(lines[: self.header_rows])
+        n = scan.n
+        line_numbers = header_line + 1 + scan.rows
+        banner_rate = self._banner_rate(banner)
         if self.time_column is not None:
-            t = column(self.time_column, allow_nan=False) * _TIME_UNITS[self.time_unit]
+            t = column(self.time_column)
+            t *= _TIME_UNITS[self.time_unit]
             if self.nominal_rate is not None:
                 declared, origin = float(self.nominal_rate), "the nominal_rate parameter"
             elif banner_rate is not None:
@@ -702,7 +684,7 @@ class ReplaySource(Source):
         elif self.rate is not None:
             rate = float(self.rate)
             result = check_timing(where, n=n, declared_rate=rate, rate_origin="the rate parameter")
-            t, timing = result.time, result.report
+            t, timing = np.array(result.time, dtype=float), result.report
             legacy_time = {"source": "rate", "rate": rate}
             if banner_rate is not None:
                 timing["rate_mismatch"] = compare_rates(
@@ -713,20 +695,24 @@ class ReplaySource(Source):
                 "a table needs time stamps: set time_column (or rate for a fixed rate)",
                 where=where,
             )
+        hand_over(t)  # every sensor shares the one (frozen) array
 
         units = {ch: (self.units or {}).get(ch, next(iter(_UNITS[ch]))) for ch in _UNITS}
         scale = {ch: _UNITS[ch][units[ch]] for ch in _UNITS}
         sensor_keys = [k for k in mapping if not k.endswith(".quat")]
-        raw = {k: block(k, allow_nan=True) for k in sensor_keys}
-        self._refuse_nan_rows(raw, mapping, positions, data, where)
+        raw = {k: block(k) for k in sensor_keys}
+        self._refuse_nan_rows(raw, mapping, line_numbers, cell, where)
         sensors: dict[str, ImuData] = {}
         references: dict[str, np.ndarray] = {}
         valid = np.ones(n, dtype=bool)
         segments = self.segments or {}
 
         def scaled(key: str) -> np.ndarray:
+            values = raw.pop(key)  # ours alone: scaled in place and handed to the recording
             ch = _split_key(key)[1]
-            return raw[key] * scale[ch] if scale[ch] != 1.0 else raw[key]
+            if scale[ch] != 1.0:
+                values *= scale[ch]
+            return hand_over(values)
 
         for sensor in dict.fromkeys(_split_key(k)[0] for k in mapping):
             placement = SensorPlacement(segments[sensor]) if sensor in segments else None
@@ -739,19 +725,26 @@ class ReplaySource(Source):
             )
             if f"{sensor}.quat" in mapping:
                 q, ok = self._reference(
-                    block(f"{sensor}.quat", allow_nan=True), mapping[f"{sensor}.quat"], data, where
+                    block(f"{sensor}.quat"), mapping[f"{sensor}.quat"], line_numbers, where
                 )
                 references[sensor] = q
                 valid &= ok
         marked_invalid = 0
         if self.valid_column is not None:
-            flags = self._flags(self.valid_column, positions[self.valid_column], data, where)
+            if scan.bad_flag is not None:
+                i, text = scan.bad_flag
+                raise InputDataError(
+                    f"line {line(i)}, column {self.valid_column!r} (valid_column): {text!r} is "
+                    "not a flag (0/1 or true/false)",
+                    where=where,
+                )
+            flags = scan.flags()
             marked_invalid = int(np.count_nonzero(~flags))
-            for sensor, q in references.items():
-                q = q.copy()
+            for q in references.values():
                 q[~flags] = np.nan
-                references[sensor] = q
             valid &= flags
+        for q in references.values():
+            hand_over(q)
         truth = GroundTruth(sensor_orientations=references, valid=valid) if references else None
 
         meta: dict[str, Any] = {
@@ -783,6 +776,33 @@ class ReplaySource(Source):
         except InputDataError as exc:
             raise InputDataError(exc.message, where=where, hint=exc.hint) from exc
 
+    def _layout(
+        self, header: list[str], where: str, header_line: int, raw: str, delim: str
+    ) -> tuple[dict[str, list[str]], dict[str, int]]:
+        """The column mapping and every needed column's position in the header."""
+        mapping = self._mapping_for(header, where, header_line, raw, delim)
+        positions: dict[str, int] = {}
+        for name in [self.time_column] if self.time_column else []:
+            positions[name] = self._find_column(
+                name, "time_column", header, where, header_line, raw, delim
+            )
+        for key, names in mapping.items():
+            for name in names:
+                positions[name] = self._find_column(
+                    name, f"columns[{key!r}]", header, where, header_line, raw, delim
+                )
+        if self.valid_column is not None:
+            if not any(k.endswith(".quat") for k in mapping):
+                raise InputDataError(
+                    f"valid_column {self.valid_column!r} marks reference samples, but no "
+                    "reference ('<sensor>.quat') columns are mapped",
+                    where=where,
+                )
+            positions[self.valid_column] = self._find_column(
+                self.valid_column, "valid_column", header, where, header_line, raw, delim
+            )
+        return mapping, positions
+
     @staticmethod
     def _banner_rate(banner: list[str]) -> tuple[float, str] | None:
         """A rate written in the skipped header lines, with its origin, or ``None``."""
@@ -796,12 +816,15 @@ class ReplaySource(Source):
     def _refuse_nan_rows(
         raw: dict[str, np.ndarray],
         mapping: dict[str, list[str]],
-        positions: dict[str, int],
-        data: list[tuple[int, list[str]]],
+        line_numbers: np.ndarray,
+        cell: Any,
         where: str,
     ) -> None:
-        """Raise, listing every line, if any sensor cell is empty or not finite."""
-        bad = np.zeros(len(data), dtype=bool)
+        """Raise, listing every line, if any sensor cell is empty or not finite.
+
+        ``cell(i, column)`` is the text of data row ``i``'s cell in ``column``.
+        """
+        bad = np.zeros(len(line_numbers), dtype=bool)
         for values in raw.values():
             bad |= ~np.all(np.isfinite(values), axis=1)
         if not bad.any():
@@ -812,39 +835,15 @@ class ReplaySource(Source):
             (k, a) for k, v in raw.items() for a in range(3) if not np.isfinite(v[i, a])
         )
         name = mapping[key][axis]
-        shown = data[i][1][positions[name]]
-        listed = ", ".join(str(data[r][0]) for r in rows[:MAX_LISTED_ROWS])
+        shown = cell(i, name)
+        listed = ", ".join(str(int(line_numbers[r])) for r in rows[:MAX_LISTED_ROWS])
         more = ", ..." if rows.size > MAX_LISTED_ROWS else ""
         raise InputDataError(
-            f"line {data[i][0]}, column {name!r}: {shown!r} is not a finite number; "
+            f"line {int(line_numbers[i])}, column {name!r}: {shown!r} is not a finite number; "
             f"{rows.size} row(s) have empty or NaN sensor values (lines {listed}{more})",
             where=where,
             hint="sensor samples cannot be NaN; remove or repair these rows",
         )
-
-    @staticmethod
-    def _flags(name: str, j: int, data: list[tuple[int, list[str]]], where: str) -> np.ndarray:
-        out = np.empty(len(data), dtype=bool)
-        for i, (lineno, row) in enumerate(data):
-            cell = row[j].strip().lower()
-            if cell in ("true", "yes"):
-                out[i] = True
-                continue
-            if cell in ("false", "no"):
-                out[i] = False
-                continue
-            try:
-                value = float(cell)
-            except ValueError:
-                value = math.nan
-            if not math.isfinite(value):
-                raise InputDataError(
-                    f"line {lineno}, column {name!r} (valid_column): {row[j]!r} is not a flag "
-                    "(0/1 or true/false)",
-                    where=where,
-                )
-            out[i] = value != 0.0
-        return out
 
     def _mapping_for(
         self, header: list[str], where: str, header_line: int, raw: str = "", delim: str = ","
@@ -913,7 +912,7 @@ class ReplaySource(Source):
         self,
         q: np.ndarray,
         names: list[str],
-        data: list[tuple[int, list[str]]],
+        line_numbers: np.ndarray,
         where: str,
     ) -> tuple[np.ndarray, np.ndarray]:
         has_nan = ~np.all(np.isfinite(q), axis=1)
@@ -930,15 +929,260 @@ class ReplaySource(Source):
             what = "a non-finite or empty value" if has_nan[i] else "an all-zero quaternion"
             j = int(np.argmax(~np.isfinite(q[i]))) if has_nan[i] else 0
             raise InputDataError(
-                f"line {data[i][0]}, column {names[j]!r}: reference has {what}, which "
+                f"line {int(line_numbers[i])}, column {names[j]!r}: reference has {what}, which "
                 f"invalid_reference={mode!r} does not accept",
                 where=where,
                 hint="set invalid_reference = 'zero-or-nan' to exclude such samples",
             )
-        out = np.full_like(q, np.nan)
-        if np.any(~invalid):
-            out[~invalid] = normalize(q[~invalid])
-        return out, ~invalid
+        # q is the loader's own array: normalised in place (the numbers of normalize(q))
+        if np.any(invalid):
+            q[invalid] = np.nan
+            if not np.all(invalid):
+                q[~invalid] = normalize(q[~invalid])
+        else:
+            q /= np.linalg.norm(q, axis=-1, keepdims=True)
+        return q, ~invalid
+
+
+class _LineReader:
+    """The lines of a UTF-8 (optionally BOM-prefixed) text file, read as they are needed.
+
+    Line boundaries are those of :meth:`str.splitlines`. A decoding error or an
+    unreadable file is an :class:`InputDataError` naming the file (and the byte).
+    :attr:`ends_with_newline` is known once every line has been read.
+    """
+
+    def __init__(self, path: Path, where: str) -> None:
+        self.where = where
+        self.count = 0  # lines handed out
+        self.ends_with_newline = False
+        self._offset = 0  # bytes decoded so far (after a BOM)
+        self._first = True
+        self._pending: list[str] = []
+        try:
+            self._file = open(path, "rb")  # noqa: SIM115 - closed by __exit__
+        except OSError as exc:
+            raise InputDataError(f"cannot read the file ({exc})", where=where) from exc
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._file.close()
+
+    def _fill(self) -> bool:
+        # binary lines end at b"\n", which never occurs inside a UTF-8 sequence; each
+        # is decoded and split again on the other boundaries splitlines knows (\r, ...)
+        while not self._pending:
+            try:
+                raw = self._file.readline()
+            except OSError as exc:
+                raise InputDataError(f"cannot read the file ({exc})", where=self.where) from exc
+            if not raw:
+                return False
+            if self._first and raw.startswith(codecs.BOM_UTF8):
+                raw = raw[len(codecs.BOM_UTF8):]
+            self._first = False
+            try:
+                text = raw.decode("utf-8")
+            except UnicodeDecodeError as exc:
+                raise InputDataError(
+                    f"not a UTF-8 text table (byte {self._offset + exc.start})",
+                    where=self.where,
+                    hint="set format = 'npz' if this is a recording archive",
+                ) from exc
+            self._offset += len(raw)
+            self.ends_with_newline = text.endswith(("\n", "\r"))
+            self._pending = text.splitlines()[::-1]
+        return True
+
+    def next(self) -> str | None:
+        """The next line, or ``None`` at the end."""
+        if not self._fill():
+            return None
+        self.count += 1
+        return self._pending.pop()
+
+    def take(self, k: int) -> list[str]:
+        """Up to ``k`` next lines."""
+        out = []
+        while len(out) < k and self._fill():
+            n = min(k - len(out), len(self._pending))
+            out += self._pending[: -n - 1 : -1]
+            del self._pending[-n:]
+        self.count += len(out)
+        return out
+
+
+def _line_at(path: Path, where: str, index: int) -> str:
+    """Line ``index`` (0-based) of a text file, for a message about it."""
+    with _LineReader(path, where) as reader:
+        reader.take(index)
+        line = reader.next()
+    return "" if line is None else line
+
+
+_TIME_BLOCK = "\0time"  # a block name no column mapping key can have
+#: Data lines split and converted at a time. A split cell is a Python string (~50 bytes,
+#: six times its float), so splitting a long table at once would hold it ~10 times over.
+TABLE_CHUNK_ROWS = 8192
+
+
+def _parses(cell: str) -> bool:
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
+
+
+def _flag(cell: str) -> bool | None:
+    """A ``valid_column`` cell: true/yes, false/no or a finite number (non-zero: valid)."""
+    c = cell.strip().lower()
+    if c in ("true", "yes"):
+        return True
+    if c in ("false", "no"):
+        return False
+    try:
+        value = float(c)
+    except ValueError:
+        return None
+    return value != 0.0 if math.isfinite(value) else None
+
+
+class _TableScan:
+    """One pass over a table's data lines, :data:`TABLE_CHUNK_ROWS` at a time.
+
+    ``take(k)`` gives the next ``k`` lines (fewer at the end); ``capacity`` is the
+    expected number of lines (the arrays grow if there are more). The numbers go
+    straight into one preallocated array per entry of ``blocks`` (name -> its
+    columns), so the table is in memory once as numbers and never whole as text.
+
+    Keeps, per data row (a row with a non-empty cell), its ordinal among the rows
+    after the header and its number of fields, and the last data row's cells; per
+    column its values (NaN for an empty cell or one that is not a number), the
+    first cell that is not a number and the first empty one; and the
+    ``valid_column`` flags with the first cell that is not a flag. Row ``i``'s line
+    is ``header line + 1 + rows[i]``.
+    """
+
+    def __init__(self, take: Any, split: Any, positions: Mapping[str, int],
+                 blocks: Mapping[str, Sequence[str]], flag_column: str | None,
+                 capacity: int) -> None:
+        self.bad: dict[str, tuple[int, str]] = {}
+        self.empty: dict[str, int] = {}
+        self.bad_flag: tuple[int, str] | None = None
+        self.last_row: list[str] = []
+        cap = max(capacity, 1)
+        self._blocks = {key: np.empty((cap, len(names))) for key, names in blocks.items()}
+        targets: dict[str, list[tuple[str, int]]] = {}
+        for key, names in blocks.items():
+            for a, name in enumerate(names):
+                if name in positions:
+                    targets.setdefault(name, []).append((key, a))
+        self._rows = np.empty(cap, dtype=np.int64)
+        self._lengths = np.empty(cap, dtype=np.int64)
+        flag_j = positions.get(flag_column) if flag_column is not None else None
+        self._flags = np.ones(cap if flag_j is not None else 0, dtype=bool)
+        count = ordinal = 0
+        while chunk := take(TABLE_CHUNK_ROWS):
+            rows = split(chunk)
+            del chunk
+            keep = [k for k, row in enumerate(rows) if any(c for c in row)]
+            kept = [rows[k] for k in keep]
+            m = len(kept)
+            if m == 0:
+                ordinal += len(rows)
+                continue
+            self.last_row = kept[-1]
+            if count + m > len(self._rows):
+                self._grow(2 * (count + m))
+            self._rows[count : count + m] = np.asarray(keep, dtype=np.int64) + ordinal
+            self._lengths[count : count + m] = np.fromiter(map(len, kept), dtype=np.int64, count=m)
+            ordinal += len(rows)
+            for name, where in targets.items():
+                j = positions[name]
+                values = self._convert(name, [r[j] if j < len(r) else "" for r in kept], count)
+                for key, a in where:
+                    self._blocks[key][count : count + m, a] = values
+            if flag_j is not None:
+                for i, r in enumerate(kept):
+                    text = r[flag_j] if flag_j < len(r) else ""
+                    value = _flag(text)
+                    if value is None:
+                        if self.bad_flag is None:
+                            self.bad_flag = (count + i, text)
+                    else:
+                        self._flags[count + i] = value
+            count += m
+            del rows, kept
+        self.n = count
+
+    def _grow(self, cap: int) -> None:
+        def grown(a: np.ndarray) -> np.ndarray:
+            out = np.empty((cap, *a.shape[1:]), dtype=a.dtype)
+            out[: len(a)] = a
+            return out
+
+        self._blocks = {k: grown(v) for k, v in self._blocks.items()}
+        self._rows, self._lengths = grown(self._rows), grown(self._lengths)
+        if len(self._flags):
+            self._flags = grown(self._flags)
+
+    def _convert(self, name: str, cells: list[str], offset: int) -> np.ndarray:
+        try:
+            return np.array(cells, dtype=float)
+        except ValueError:
+            pass
+        values = np.empty(len(cells))
+        for i, c in enumerate(cells):
+            if c == "":
+                values[i] = np.nan
+                self.empty.setdefault(name, offset + i)
+                continue
+            try:
+                values[i] = float(c)
+            except ValueError:
+                values[i] = np.nan
+                self.bad.setdefault(name, (offset + i, c))
+        return values
+
+    @property
+    def rows(self) -> np.ndarray:
+        return self._rows[: self.n]
+
+    @property
+    def lengths(self) -> np.ndarray:
+        return self._lengths[: self.n]
+
+    def drop_last(self) -> None:
+        """Forget the last data row (a truncated last line)."""
+        self.n -= 1
+        # a first bad or empty cell in the dropped row was the column's only one
+        self.bad = {k: v for k, v in self.bad.items() if v[0] < self.n}
+        self.empty = {k: v for k, v in self.empty.items() if v < self.n}
+        if self.bad_flag is not None and self.bad_flag[0] >= self.n:
+            self.bad_flag = None
+
+    def block(self, key: str) -> np.ndarray:
+        """The (n, k) values of block ``key``: the scan's own array, free to modify or keep."""
+        return self._blocks[key][: self.n]
+
+    def flags(self) -> np.ndarray:
+        """The (n,) ``valid_column`` flags."""
+        return self._flags[: self.n]
+
+
+def _line_count(path: Path) -> int:
+    """Lines of a text file, counted in its bytes (\\n, or \\r for old Mac files)."""
+    newlines = returns = 0
+    last = b""
+    with open(path, "rb") as fh:
+        while buf := fh.read(1 << 20):
+            newlines += buf.count(b"\n")
+            returns += buf.count(b"\r")
+            last = buf[-1:]
+    return (newlines if newlines else returns) + (last not in (b"\n", b"\r"))
 
 
 def _delimiter_hint(header: list[str], raw: str, delim: str) -> str | None:
