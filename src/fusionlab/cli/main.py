@@ -33,6 +33,31 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--data", type=Path,
                    help="read recorded sources from this directory (sets every source's 'path')")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
+    # -- executors (issue 6) --
+    _executor_options(c)
+    # -- end executors --
+    # -- figures (issue 5) --
+    c.add_argument("--figures", action="store_true",
+                   help="with --out: also write the figures (PNG) into OUT/figures/")
+    # -- end figures --
+
+    # -- report (issue 5) --
+    rep = sub.add_parser("report", help="run scenarios (or reuse their results) and write one Markdown "
+                                        "report with every table and figure")
+    rep.add_argument("paths", nargs="+", type=Path, metavar="PATH",
+                     help="scenario file, or directory of them (*.toml, sorted)")
+    rep.add_argument("--out", type=Path, required=True,
+                     help="output directory: report.md and one folder per scenario")
+    rep.add_argument("--repetitions", type=int,
+                     help="override every scenario's repetitions (a quick report; the report says so)")
+    rep.add_argument("--only", action="append", default=[], metavar="NAME",
+                     help="run only this scenario (name or file stem; repeatable)")
+    rep.add_argument("--skip", action="append", default=[], metavar="NAME",
+                     help="leave this scenario out (name or file stem; repeatable)")
+    rep.add_argument("--rerun", action="store_true",
+                     help="run every scenario even if results from the same file are stored")
+    rep.add_argument("--quiet", action="store_true", help="no progress bars or status lines")
+    # -- end report --
 
     v = sub.add_parser("validate", help="load and check a scenario file without running it")
     v.add_argument("scenario", type=Path)
@@ -157,6 +182,8 @@ def _dispatch(args: argparse.Namespace, console: Console, err: Console) -> int:
         return _compare(args, console, err)
     if args.command in ("live", "replay"):
         return _live(args, console, err)
+    if args.command == "report":
+        return _report(args, console, err)
     raise AssertionError(args.command)
 
 
@@ -231,32 +258,63 @@ def _live(args: argparse.Namespace, console: Console, err: Console) -> int:
     return 0
 
 
+def _executor_options(p: argparse.ArgumentParser) -> None:
+    """``--workers`` and ``--executor`` (where the runs are computed; default: this process)."""
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="run the independent runs on N worker processes of this machine "
+                        "(default: one process, serial); with --executor, its worker count")
+    p.add_argument("--executor", metavar="SPEC",
+                   help="serial (default), process (a pool of all cores, or --workers), "
+                        "dask://HOST:PORT (a running Dask scheduler) or dask-local[:N] "
+                        "(a local Dask cluster; needs the 'dask' extra); results do not "
+                        "depend on it")
+
+
+def _executor(args: argparse.Namespace):  # noqa: ANN202
+    """The executor ``--workers`` / ``--executor`` ask for (serial if neither)."""
+    from ..executors import parse_executor
+
+    return parse_executor(getattr(args, "executor", None), getattr(args, "workers", None))
+
+
 def _compare(args: argparse.Namespace, console: Console, err: Console) -> int:
     from ..results import ScenarioResult
     from ..runner import plan_scenario, run_scenario
     from .render import print_tables, progress
 
+    _check_figures_option(args)
     scenario = _load(args)
+    executor = _executor(args)
     plan = plan_scenario(scenario)
     result = ScenarioResult(scenario, plan)
-    outcomes = run_scenario(scenario, plan=plan)
-    if not args.quiet:
-        outcomes = progress(outcomes, plan.total, err, describe=lambda o: f"{o.trial} {o.estimator}")
+    if not args.quiet and not executor.in_process:
+        err.print(f"running on {executor.describe()}", highlight=False)
+    # started before the progress bar runs a thread, so that process workers can fork
+    executor.start()
     interrupted = False
     try:
-        for outcome in outcomes:
-            result.outcomes.append(outcome)
-    except KeyboardInterrupt:
-        # keep what has been computed: print and write the finished runs
-        interrupted = True
-        err.print(f"interrupted after {len(result.outcomes)} of {plan.total} runs; "
-                  "reporting the finished ones")
+        outcomes = run_scenario(scenario, plan=plan, executor=executor)
+        if not args.quiet:
+            outcomes = progress(outcomes, plan.total, err, describe=lambda o: f"{o.trial} {o.estimator}")
+        try:
+            for outcome in outcomes:
+                result.outcomes.append(outcome)
+        except KeyboardInterrupt:
+            # keep what has been computed: print and write the finished runs
+            interrupted = True
+            outcomes.close()
+            err.print(f"interrupted after {len(result.outcomes)} of {plan.total} runs; "
+                      "reporting the finished ones")
+    finally:
+        executor.shutdown(cancel=interrupted)  # an interrupt also stops the running runs
     if scenario.tuning is not None and not interrupted:
         result.tuning = _tune(scenario, plan, err, quiet=args.quiet)
     print_tables(result.tables(), console)
     if args.out:
         paths = result.write(args.out)
         console.print("wrote " + ", ".join(str(p) for p in paths))
+    if args.figures and not interrupted:
+        _compare_figures(scenario, result, args.out, console)
     if interrupted:
         return 130
     everywhere = {e.label for e in scenario.estimators
@@ -265,6 +323,72 @@ def _compare(args: argparse.Namespace, console: Console, err: Console) -> int:
         err.print(f"[yellow]failed in every run: {', '.join(sorted(everywhere))}[/yellow]")
         return 1
     return 0
+
+
+# -- figures and report (issue 5) -------------------------------------------------------
+
+
+def _check_figures_option(args: argparse.Namespace) -> None:
+    from ..errors import ParameterError
+
+    if getattr(args, "figures", False) and not args.out:
+        raise ParameterError("--figures writes into the --out directory; give --out too",
+                             hint="fusionlab compare SCENARIO --out DIR --figures")
+
+
+def _compare_figures(scenario, result, out: Path, console: Console) -> None:  # noqa: ANN001
+    """Trace one trial per source and write the scenario's figures into ``out/figures``."""
+    from ..figures.scenario import render_scenario_figures
+
+    written = render_scenario_figures(scenario, result, out / "figures", plan=result.plan)
+    console.print(f"wrote {len(written)} figure(s) into {out / 'figures'}", highlight=False)
+
+
+def _report(args: argparse.Namespace, console: Console, err: Console, **run_options) -> int:  # noqa: ANN003
+    """``fusionlab report``: run or reuse every scenario, write DIR/report.md."""
+    import shlex
+
+    from rich.markup import escape
+
+    from ..report import build_report
+    from .render import progress, progress_callback
+
+    def show(outcomes, total, name):  # noqa: ANN001, ANN202
+        return progress(outcomes, total, err, describe=lambda o: f"{name}: {o.trial} {o.estimator}")
+
+    def tuning(description):  # noqa: ANN001, ANN202
+        return progress_callback(err, description, disable=args.quiet)
+
+    def status(message: str) -> None:
+        err.print(message, highlight=False, markup=False)
+
+    command = ["fusionlab", "report", *map(str, args.paths), "--out", str(args.out)]
+    if args.repetitions is not None:
+        command += ["--repetitions", str(args.repetitions)]
+    for flag in ("only", "skip"):
+        for name in getattr(args, flag):
+            command += [f"--{flag}", name]
+    if args.rerun:
+        command.append("--rerun")
+
+    report = build_report(
+        args.paths, args.out, repetitions=args.repetitions, only=args.only, skip=args.skip,
+        rerun=args.rerun, progress=None if args.quiet else show, tuning_progress=tuning,
+        on_status=None if args.quiet else status,
+        command=shlex.join(command),
+        **run_options,
+    )
+    for e in report.entries:
+        if e.status == "failed":
+            err.print(f"[red]{escape(e.name)}: failed[/red] — {escape(e.error or '')}", highlight=False)
+        elif e.failed_everywhere:
+            err.print(f"[yellow]{escape(e.name)}: failed in every run: "
+                      f"{escape(', '.join(e.failed_everywhere))}[/yellow]", highlight=False)
+    console.print(f"wrote {report.path}", highlight=False)
+    return 0 if report.ok else 1
+
+
+# -- end figures and report ----------------------------------------------------------------
 
 
 def _tune(scenario, plan, err: Console, *, quiet: bool) -> dict:  # noqa: ANN001

@@ -19,6 +19,11 @@ Figures (after Zhou & Hu, IEEE TIM 59(3), 2010):
   (x–z) and horizontal (x–y) planes, and position over time per axis.
 * :func:`error_bars` — Figs. 6, 9–13: mean RMS error / drift with SD error bars.
 * :func:`error_histograms` — Fig. 4: histograms of position errors or ΔD/D.
+* :func:`metric_against_parameter` — Table I as a picture: a metric (ΔD/D) against
+  a swept parameter (noise level), mean ± SD.
+
+:mod:`fusionlab.figures.scenario` chooses the figures that fit a scenario run
+(:func:`scenario_figures`) and writes them (:func:`write_figures`).
 """
 
 from __future__ import annotations
@@ -127,6 +132,8 @@ def color_for(index: int) -> str:
 # The figure modules import FigureData and the helpers above, so they come last.
 from .bars import error_bars
 from .histograms import error_histograms
+from .scenario import ScenarioFigure, scenario_figures, write_figures
+from .sweeps import metric_against_parameter
 from .timeseries import orientation_over_time
 from .trajectories import joint_trajectories
 
@@ -134,8 +141,12 @@ __all__ = [
     "DEFAULT_DPI",
     "PNG_SIGNATURE",
     "FigureData",
+    "ScenarioFigure",
     "error_bars",
     "error_histograms",
     "joint_trajectories",
+    "metric_against_parameter",
     "orientation_over_time",
+    "scenario_figures",
+    "write_figures",
 ]

@@ -18,7 +18,7 @@ _METRIC_NAMES = {
     "rms_inclination": "inclination", "rms_heading": "heading", "rms_total": "total",
     "drift_angle": "angle drift", "rms_position": "3D", "rms_position_x": "x",
     "rms_position_y": "y", "rms_position_z": "z", "drift_position": "drift",
-    "correlation": "CC",
+    "correlation": "CC", "relative_displacement": "ΔD/D",
 }
 _UNIT_NAMES = {"deg": "°", "deg/s": "°/s", "1": "1"}
 

@@ -35,6 +35,7 @@ def orientation_over_time(
     estimates: Mapping[str, ArrayLike],
     reference: ArrayLike | None = None,
     *,
+    valid: ArrayLike | None = None,
     motion: str | None = None,
     segment: str | None = None,
     title: str | None = None,
@@ -59,6 +60,10 @@ def orientation_over_time(
         (4,) reference orientation, e.g. the segment's starting-pose orientation
         (:meth:`fusionlab.kinematics.upper_limb.UpperLimb.starting_orientations`);
         ``None`` = identity (absolute angles of the frame in ENU).
+    valid:
+        (N,) booleans: samples where the truth is valid (e.g. ``GroundTruth.valid``;
+        optical dropouts). The truth's angles are computed and unwrapped over the
+        valid samples only and are NaN (a gap in the line) elsewhere. Default: all.
     motion, segment:
         Named in the title (e.g. ``"elevation"``, ``"upper arm"``).
     title:
@@ -76,10 +81,13 @@ def orientation_over_time(
     if not estimates:
         raise InputDataError("estimates is empty: give at least one label -> (N, 4) array")
     ref0 = quat.IDENTITY if reference is None else np.asarray(reference, dtype=float)
-    data: dict[str, np.ndarray] = {
-        "time": t,
-        "truth": np.degrees(metrics.euler_angles(q_ref, ref0)),
-    }
+    ok = np.ones(n, dtype=bool) if valid is None else np.asarray(valid)
+    if ok.shape != (n,) or ok.dtype != bool:
+        raise InputDataError(f"valid must be a boolean array of shape ({n},), got {ok.dtype} {ok.shape}")
+    truth = np.full((n, 3), np.nan)
+    # unwrapping runs along time, so one NaN sample would spoil every later one
+    truth[ok] = np.degrees(metrics.euler_angles(q_ref[ok], ref0))
+    data: dict[str, np.ndarray] = {"time": t, "truth": truth}
     for label, q in estimates.items():
         data[f"estimate/{label}"] = np.degrees(
             metrics.euler_angles(_quats(f"estimates[{label!r}]", q, n), ref0)
@@ -88,19 +96,25 @@ def orientation_over_time(
     fig = new_figure(9.0, 7.0)
     axes = fig.subplots(3, 1, sharex=True)
     for i, ax in enumerate(axes):
-        ax.plot(t, data["truth"][:, i], color=TRUTH_COLOR, lw=2.0, label="truth")
+        # drawn first (first in the legend) but on top, so it stays visible under many estimators
+        ax.plot(t, data["truth"][:, i], color=TRUTH_COLOR, lw=2.0, label="truth", zorder=2.5)
         for j, label in enumerate(estimates):
             ax.plot(t, data[f"estimate/{label}"][:, i], color=color_for(j), lw=1.2, label=label)
         ax.set_ylabel(f"angle about {_AXES[i]} (°)")
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time (s)")
-    axes[0].legend(loc="upper left", ncols=len(estimates) + 1, fontsize="small", framealpha=0.8)
+    # below the plots, where no line runs ("outside": the layout makes room for it)
+    handles, labels = axes[0].get_legend_handles_labels()
+    # as many columns as fit the figure's width (about 0.07 in per character, small font)
+    per_column = 0.07 * max(len(label) for label in labels) + 0.7
+    ncols = max(1, min(len(labels), 7, int(8.6 // per_column)))
+    fig.legend(handles, labels, loc="outside lower center", ncols=ncols, fontsize="small",
+               framealpha=0.8)
     if title is None:
         what = f"{segment} orientation" if segment else "Orientation"
         during = f" during {motion}" if motion else ""
         start = "from the starting pose" if reference is not None else "absolute"
         what = what[0].upper() + what[1:]
-        title = (f"{what}{during}: ZYX Euler angles {start}, world ENU axes\n"
-                 "truth vs " + ", ".join(estimates))
+        title = f"{what}{during}\nZYX Euler angles {start}, world ENU axes"
     fig.suptitle(title)
     return FigureData("orientation_over_time", fig, data)
