@@ -277,3 +277,29 @@ def test_no_relative_displacement_no_sweep_figure(arm):
     rows = [r for r in result.rows() if r["metric"] != "relative_displacement"]
     assert not [f for f in result_figures(sc, rows) if f.kind == "metric_against_parameter"]
     assert not [f for f in result_figures(sc, rows) if "ΔD/D/mean" in f.figure.data]
+
+
+def test_relative_displacement_against_a_swept_estimator_parameter():
+    # Table I's figure: ΔD/D against the angle-noise variance, one line per source
+    doc = {"scenario": {"name": "t1", "repetitions": 2, "seed": 5},
+           "sources": [{"name": "synthetic-arm", "label": "T=1s",
+                        "params": {"motion": "sinusoid", "period": 1.0, "duration": 4.0, "sensor_model": "ideal"}},
+                       {"name": "synthetic-arm", "label": "T=2s",
+                        "params": {"motion": "sinusoid", "period": 2.0, "duration": 4.0, "sensor_model": "ideal"}}],
+           "estimators": [{"name": "angle-noise", "label": "noise"}],
+           "sweeps": [{"target": "estimators.noise", "param": "variance_deg2", "values": [0.0, 4.0]}],
+           "body_model": {"name": "upper-limb"},
+           "metrics": {"include": ["relative_displacement"]}}
+    sc, result = _run(doc)
+    figs = {f.stem: f for f in result_figures(sc, result)}
+    fd = figs["relative_displacement__noise__variance_deg2"].figure
+    np.testing.assert_array_equal(fd["x"], [0.0, 4.0])
+    assert list(fd["groups"]) == ["T=1s", "T=2s"]
+    rows = result.rows()
+    for k, est in enumerate(["noise [variance_deg2=0.0]", "noise [variance_deg2=4.0]"]):
+        for g, src in enumerate(["T=1s", "T=2s"]):
+            v = [r["value"] for r in rows if (r["source"], r["estimator"], r["target"], r["metric"])
+                 == (src, est, "elbow", "relative_displacement")]
+            assert len(v) == 2
+            assert fd["elbow/mean"][k, g] == pytest.approx(np.mean(v), rel=1e-12)
+    assert fd["elbow/mean"][0, 0] == pytest.approx(0.0, abs=1e-9) and fd["elbow/mean"][1, 0] > 1.0

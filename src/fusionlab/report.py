@@ -156,7 +156,9 @@ def stored_tables(results_json: Mapping[str, Any]) -> list[Table]:
     """The summary tables of a ``results.json`` (its ``summary``) as :class:`Table` objects."""
     return [Table(t["title"], tuple(t["columns"]),
                   tuple((r["target"], r["metric"], r["unit"], tuple(r["cells"])) for r in t["rows"]),
-                  tuple(t.get("notes", ()))) for t in results_json.get("summary", [])]
+                  tuple(t.get("notes", ())),
+                  tuple(t.get("row_headers", ("target", "metric", "unit"))))  # type: ignore[arg-type]
+            for t in results_json.get("summary", [])]
 
 
 @dataclass(frozen=True)

@@ -55,13 +55,15 @@ _TOOL_DISTRIBUTIONS = ("numpy", "scipy", "filterpy", "ahrs", "pluggy", "h5py")
 class Table:
     """A summary table as plain data.
 
-    ``rows`` are ``(target, metric, unit, cells)`` with one cell string per column.
+    ``rows`` are ``(target, metric, unit, cells)`` with one cell string per column;
+    ``row_headers`` names those first three fields in a Markdown header.
     """
 
     title: str
     columns: tuple[str, ...]
     rows: tuple[tuple[str, str, str, tuple[str, ...]], ...]
     notes: tuple[str, ...] = ()
+    row_headers: tuple[str, str, str] = ("target", "metric", "unit")
 
 
 #: Columns of :meth:`ScenarioResult.table1`.
@@ -441,7 +443,8 @@ class ScenarioResult:
                          for d in data)
             notes = (TABLE1_NOTE,)
             out.append(Table(f"{self.scenario.name} — {src}: Table I, ΔD/D = |p_est − p_true| / "
-                             "|p_true − p_shoulder| (%)", TABLE1_COLUMNS, rows, notes))
+                             "|p_true − p_shoulder| (%)", TABLE1_COLUMNS, rows, notes,
+                             row_headers=("estimator", "joint", "unit")))
         return out
 
     # -- files --------------------------------------------------------------------
@@ -596,7 +599,8 @@ class ScenarioResult:
             "tuning": {src: _tuning_json(t) for src, t in self.tuning.items()},
             "summary": [{"title": t.title, "columns": list(t.columns),
                          "rows": [{"target": r[0], "metric": r[1], "unit": r[2], "cells": list(r[3])}
-                                  for r in t.rows], "notes": list(t.notes)} for t in self.tables()],
+                                  for r in t.rows], "notes": list(t.notes),
+                         "row_headers": list(t.row_headers)} for t in self.tables()],
         }
 
 
@@ -658,7 +662,7 @@ def to_markdown(tables: Sequence[Table]) -> str:
     parts = []
     for t in tables:
         parts.append(f"### {t.title}\n")
-        parts.append("| target | metric | unit | " + " | ".join(t.columns) + " |")
+        parts.append("| " + " | ".join(t.row_headers) + " | " + " | ".join(t.columns) + " |")
         parts.append("|---|---|---|" + "---|" * len(t.columns))
         for target, metric, unit, cells in t.rows:
             parts.append(f"| {target} | {metric} | {unit} | " + " | ".join(cells) + " |")

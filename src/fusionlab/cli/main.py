@@ -57,6 +57,7 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--rerun", action="store_true",
                      help="run every scenario even if results from the same file are stored")
     rep.add_argument("--quiet", action="store_true", help="no progress bars or status lines")
+    _executor_options(rep)
     # -- end report --
 
     v = sub.add_parser("validate", help="load and check a scenario file without running it")
@@ -183,7 +184,7 @@ def _dispatch(args: argparse.Namespace, console: Console, err: Console) -> int:
     if args.command in ("live", "replay"):
         return _live(args, console, err)
     if args.command == "report":
-        return _report(args, console, err)
+        return _report(args, console, err, executor=_executor(args))
     raise AssertionError(args.command)
 
 
@@ -370,14 +371,25 @@ def _report(args: argparse.Namespace, console: Console, err: Console, **run_opti
             command += [f"--{flag}", name]
     if args.rerun:
         command.append("--rerun")
+    for flag in ("workers", "executor"):
+        if getattr(args, flag, None) is not None:
+            command += [f"--{flag}", str(getattr(args, flag))]
+    executor = run_options.get("executor")
+    if executor is not None:
+        # started before the progress bars run a thread, so that process workers can fork
+        executor.start()
 
-    report = build_report(
-        args.paths, args.out, repetitions=args.repetitions, only=args.only, skip=args.skip,
-        rerun=args.rerun, progress=None if args.quiet else show, tuning_progress=tuning,
-        on_status=None if args.quiet else status,
-        command=shlex.join(command),
-        **run_options,
-    )
+    try:
+        report = build_report(
+            args.paths, args.out, repetitions=args.repetitions, only=args.only, skip=args.skip,
+            rerun=args.rerun, progress=None if args.quiet else show, tuning_progress=tuning,
+            on_status=None if args.quiet else status,
+            command=shlex.join(command),
+            **run_options,
+        )
+    finally:
+        if executor is not None:
+            executor.shutdown()
     for e in report.entries:
         if e.status == "failed":
             err.print(f"[red]{escape(e.name)}: failed[/red] — {escape(e.error or '')}", highlight=False)

@@ -323,6 +323,33 @@ def _sweep_figures(scenario: Scenario, rows: Sequence[Mapping[str, Any]]) -> lis
                 f"ΔD/D (displacement of the estimated from the true joint position over the true "
                 f"distance, %) against {p} swept over source {base} (Table I): mean ± SD over "
                 "repetitions, one line per estimator.", fd, None))
+    out += _estimator_sweep_figures(scenario, rows)
+    return out
+
+
+def _estimator_sweep_figures(scenario: Scenario, rows: Sequence[Mapping[str, Any]]) -> list[ScenarioFigure]:
+    """ΔD/D against a numeric parameter swept over an estimator (the ``angle-noise``
+    variance of Table I): one line per source."""
+    specs = {e.label: e for e in scenario.estimators}
+    out = []
+    for sw in scenario.sweeps:
+        if not sw.target.startswith("estimators."):
+            continue
+        base = sw.target.split(".", 1)[1]
+        xs = {label: e.params.get(sw.param) for label, e in specs.items() if label.startswith(f"{base} [")}
+        if not xs or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in xs.values()):
+            continue
+        lines = [r for r in rows if r["metric"] == SWEPT_METRIC and r.get("estimator") in xs]
+        if not lines:
+            continue
+        fd = metric_against_parameter(
+            lines, SWEPT_METRIC, xs, x_key="estimator", x_label=f"{sw.param} (estimator {base})",
+            group_by="source", quantity="ΔD/D", legend_title="source")
+        out.append(ScenarioFigure(
+            file_stem("relative_displacement", base, sw.param), fd.name,
+            f"ΔD/D (displacement of the estimated from the true joint position over the true "
+            f"distance, %) against {sw.param} swept over estimator {base} (Table I): mean ± SD over "
+            "repetitions, one line per source.", fd, None))
     return out
 
 
