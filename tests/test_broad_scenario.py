@@ -8,10 +8,10 @@ import pytest
 
 from fusionlab.cli.main import main
 from fusionlab.errors import InputDataError, ScenarioError
+from fusionlab.metrics import MetricValue
 from fusionlab.registry import build_registry
 from fusionlab.results import ScenarioResult
 from fusionlab.runner import RunOutcome, plan_scenario
-from fusionlab.metrics import MetricValue
 from fusionlab.scenario import parse_scenario
 from fusionlab.sources.broad_dataset import BroadDataset
 
@@ -89,8 +89,9 @@ def test_data_option_needs_a_file_source(tmp_path, capsys):
 
 
 def test_mat_trials_are_read_too(tmp_path):
-    import numpy as np
     from pathlib import Path
+
+    import numpy as np
 
     excerpt = Path(__file__).parent / "data" / "replay" / "broad_02_excerpt.mat"
     shutil.copy(excerpt, tmp_path / "02_undisturbed_slow_rotation_B.mat")

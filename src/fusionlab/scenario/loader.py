@@ -10,16 +10,23 @@ constructing it once). Every message names the file and the key path, for exampl
 from __future__ import annotations
 
 import itertools
-from dataclasses import replace
 import tomllib
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from ..errors import FusionlabError, ParameterError, ScenarioError
 from ..registry import Kind, Registry, get_registry
 from . import params as P
-from .model import INITIAL_ORIENTATIONS, PAIRINGS, REFERENCE_ALIGNMENTS, ComponentSpec, Scenario, SweepSpec
+from .model import (
+    INITIAL_ORIENTATIONS,
+    PAIRINGS,
+    REFERENCE_ALIGNMENTS,
+    ComponentSpec,
+    Scenario,
+    SweepSpec,
+)
 
 _TOP_KEYS = ("scenario", "sources", "estimators", "body_model", "metrics", "sweeps", "tuning")
 _SCENARIO_KEYS = ("name", "description", "repetitions", "seed", "initial_orientation", "baseline",
