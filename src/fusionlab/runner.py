@@ -192,6 +192,26 @@ def align_reference(truth: GroundTruth, sensor_q: Mapping[str, FloatArray], mode
     return replace(truth, sensor_orientations=aligned), found
 
 
+def solve_pose(recording: Recording, sensor_q: Mapping[str, FloatArray], body_model: object) -> Any:
+    """Calibrate ``body_model`` on the still period and solve it over the recording.
+
+    Sensors map to segments by their placement (else by name); the body model first
+    adopts what it needs from the recording (e.g. measured segment lengths), then
+    calibrates on the first ``max(static_samples, 1)`` samples of each estimate.
+    Returns the model's :class:`fusionlab.kinematics.Pose`.
+    """
+    by_segment = {}
+    for name, q in sensor_q.items():
+        placement = recording.sensors[name].placement
+        by_segment[placement.segment if placement is not None else name] = q
+    n_static = max(recording.static_samples, 1)
+    adopt = getattr(body_model, "adopt_recording", None)
+    if adopt is not None:
+        adopt(recording)
+    body_model.calibrate({seg: q[:n_static] for seg, q in by_segment.items()})  # type: ignore[attr-defined]
+    return body_model.solve(by_segment, rate=recording.rate)  # type: ignore[attr-defined]
+
+
 def evaluate_run(recording: Recording, sensor_q: Mapping[str, FloatArray],
                  body_model: object | None, *, alignment: str = "none") -> list[MetricValue]:
     """Metrics of one estimator's sensor orientations on one recording.
@@ -207,16 +227,7 @@ def evaluate_run(recording: Recording, sensor_q: Mapping[str, FloatArray],
         if alignment != "none":
             truth, found = align_reference(truth, sensor_q, alignment, first)
         return evaluate_orientations(truth, sensor_q, first=first, time=recording.time) + found
-    by_segment = {}
-    for name, q in sensor_q.items():
-        placement = recording.sensors[name].placement
-        by_segment[placement.segment if placement is not None else name] = q
-    n_static = max(recording.static_samples, 1)
-    adopt = getattr(body_model, "adopt_recording", None)
-    if adopt is not None:  # e.g. the measured segment lengths in recording.meta
-        adopt(recording)
-    body_model.calibrate({seg: q[:n_static] for seg, q in by_segment.items()})  # type: ignore[attr-defined]
-    pose = body_model.solve(by_segment, rate=recording.rate)  # type: ignore[attr-defined]
+    pose = solve_pose(recording, sensor_q, body_model)
     return evaluate_arm(
         recording.truth, pose, reference=body_model.starting_orientations(),  # type: ignore[attr-defined]
         time=recording.time, first=first,

@@ -25,7 +25,14 @@ from .kinematics.base import Pose
 from .metrics import MetricValue, evaluate_arm, evaluate_orientations
 from .recording import GroundTruth, Recording
 from .registry import Registry, get_registry
-from .runner import Plan, align_reference, describe_error, estimate_sensors, plan_scenario
+from .runner import (
+    Plan,
+    align_reference,
+    describe_error,
+    estimate_sensors,
+    plan_scenario,
+    solve_pose,
+)
 from .scenario.model import ComponentSpec, Scenario
 
 FloatArray = NDArray[np.float64]
@@ -131,26 +138,7 @@ def _instantiate(registry: Registry, spec: ComponentSpec) -> object:
 
 def body_model_spec(scenario: Scenario, estimator: ComponentSpec) -> ComponentSpec | None:
     """The body model ``estimator``'s runs use: its own override, else the scenario's."""
-    return getattr(estimator, "body_model", None) or scenario.body_model
-
-
-def solve_pose(recording: Recording, sensor_q: Mapping[str, FloatArray], body_model: object) -> Pose:
-    """Calibrate ``body_model`` on the still period and solve it over the recording.
-
-    Exactly the steps of :func:`fusionlab.runner.evaluate_run`: sensors are mapped to
-    segments by their placement (else by name), the calibration uses the first
-    ``max(static_samples, 1)`` samples of each estimate.
-    """
-    by_segment = {}
-    for name, q in sensor_q.items():
-        placement = recording.sensors[name].placement
-        by_segment[placement.segment if placement is not None else name] = q
-    n_static = max(recording.static_samples, 1)
-    adopt = getattr(body_model, "adopt_recording", None)
-    if adopt is not None:  # as evaluate_run: e.g. the measured segment lengths in meta
-        adopt(recording)
-    body_model.calibrate({seg: q[:n_static] for seg, q in by_segment.items()})  # type: ignore[attr-defined]
-    return body_model.solve(by_segment, rate=recording.rate)  # type: ignore[attr-defined]
+    return scenario.body_model_for(estimator)
 
 
 def _recording(registry: Registry, spec: ComponentSpec, seeds: Sequence[int],
