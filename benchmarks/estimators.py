@@ -30,7 +30,6 @@ import argparse
 import atexit
 import functools
 import os
-import platform
 import shutil
 import sys
 import tempfile
@@ -38,6 +37,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from machine import describe as describe_machine
 
 from fusionlab.data import broad_sample_trials
 from fusionlab.estimators import kernels
@@ -52,19 +52,6 @@ KERNEL_VARIANTS: dict[str, list[tuple[str, dict[str, object]]]] = {
     "zhou-hu-kf": [("zhou-hu-kf", {})],
     "strapdown": [("strapdown", {}), ("strapdown first_order", {"integration": "first_order"})],
 }
-
-
-def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}"
 
 
 def _timed(fn: Callable[[], object]) -> tuple[float, object]:
@@ -162,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     n_ref = min(args.reference_samples, n)
     k_online = min(args.online_samples, n)
     warm = min(WARMUP_SAMPLES, n)
-    print(f"machine: {_machine()}")
+    print(f"machine: {describe_machine()}")
     print(f"data: BROAD {paths[0].stem}, {n} samples at {rec.rate:.1f} Hz ({n / rec.rate:.0f} s)")
     print(kernels.status())
 

@@ -31,13 +31,12 @@ import argparse
 import dataclasses
 import math
 import os
-import platform
 import sys
 import time
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
+from machine import describe as describe_machine
 
 from fusionlab.executors import DaskExecutor, Executor, ProcessExecutor, SerialExecutor
 from fusionlab.runner import RunOutcome, plan_scenario, run_scenario
@@ -83,16 +82,6 @@ def timed(scenario: Scenario, executor: Executor) -> tuple[float, list[tuple]]:
     return time.perf_counter() - start, keys
 
 
-def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}"
-
-
 def _load() -> str:
     try:
         return " ".join(f"{x:.2f}" for x in os.getloadavg())
@@ -115,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
 
     scenario = parse_scenario(sweep_document(args.repetitions, args.duration))
     n_runs = plan_scenario(scenario).total
-    print(f"machine: {_machine()}; load average {_load()}")
+    print(f"machine: {describe_machine()}; load average {_load()}")
     print(f"sweep: {len(MOTIONS)} motions x {args.repetitions} repetitions x "
           f"{len(scenario.estimators)} estimators = {n_runs} runs, {args.duration:g} s at 25 Hz each")
     timed(parse_scenario(sweep_document(1, 6.0)), SerialExecutor())  # warm-up: imports, kernels

@@ -457,8 +457,8 @@ def _one(f: Path, scenario: Scenario, directory: Path, *, repetitions: int | Non
                     entry = _entry_from_stored(f, stored)
                     entry.file = f
                     return entry
-            except (ScenarioError, KeyError, TypeError, ValueError):
-                pass  # unreadable or from another layout: run again
+            except (ScenarioError, KeyError, TypeError, ValueError) as exc:
+                say(f"{scenario.name}: stored results in {directory} are unreadable ({exc}); running again")
         say(f"{scenario.name}: running ({scenario.repetitions} repetitions)")
         entry = run_and_store(scenario, directory, sha256=sha, file_repetitions=file_reps, registry=registry,
                               progress=progress, tuning_progress=tuning_progress, **run_options)

@@ -21,7 +21,7 @@ import json
 import math
 import platform
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -279,16 +279,9 @@ class ScenarioResult:
                 continue
             table = {est: {str(r): v for r, v in values.get((source, est, target, metric), {}).items()}
                      for est in labels}
-            if len(table[base]) < 2:
-                continue
-            for res in pairwise_wilcoxon(table, baseline=base, correction="holm"):
-                if res.n < 2:
-                    continue
-                out.append({"kind": "estimators", "source": source, "target": target, "metric": metric,
-                            "baseline": base, "estimator": res.a, "n": res.n, "statistic": _num(res.statistic),
-                            "p_value": _num(res.p_value), "p_holm": _num(res.p_adjusted),
-                            "rank_biserial": _num(res.rank_biserial),
-                            "median_difference": _num(res.median_difference)})
+            out += [{"kind": "estimators", "source": source, "target": target, "metric": metric,
+                     "baseline": base, "estimator": name, **test}
+                    for name, test in _against_baseline(table, base)]
         return out
 
     # -- conditions: sources compared for each estimator ------------------------------
@@ -322,14 +315,9 @@ class ScenarioResult:
                      for src in sources}
             if len(table[base]) < 2:
                 continue
-            for res in pairwise_wilcoxon(table, baseline=base, correction="holm"):
-                if res.n < 2:
-                    continue
-                out.append({"kind": "sources", "estimator": estimator, "target": target, "metric": metric,
-                            "baseline": base, "source": res.a, "n": res.n, "statistic": _num(res.statistic),
-                            "p_value": _num(res.p_value), "p_holm": _num(res.p_adjusted),
-                            "rank_biserial": _num(res.rank_biserial),
-                            "median_difference": _num(res.median_difference)})
+            out += [{"kind": "sources", "estimator": estimator, "target": target, "metric": metric,
+                     "baseline": base, "source": name, **test}
+                    for name, test in _against_baseline(table, base)]
             if len(sources) >= 3:
                 fr = friedman_test(table)
                 if fr.n >= 2:
@@ -702,10 +690,20 @@ def _pairwise_blocks(tests: Sequence[dict[str, Any]], compared: str) -> dict[str
     return dict(by_metric)
 
 
+def _against_baseline(table: Mapping[str, Mapping[str, float]], base: str) -> list[tuple[str, dict[str, Any]]]:
+    """Wilcoxon signed-rank tests of every column of ``table`` against ``base``
+    (pairs matched by key, Holm-adjusted over the comparisons): (column, numbers),
+    for the comparisons with at least 2 pairs; none if ``base`` has fewer than 2 values."""
+    if len(table[base]) < 2:
+        return []
+    return [(res.a, {"n": res.n, "statistic": _num(res.statistic), "p_value": _num(res.p_value),
+                     "p_holm": _num(res.p_adjusted), "rank_biserial": _num(res.rank_biserial),
+                     "median_difference": _num(res.median_difference)})
+            for res in pairwise_wilcoxon(table, baseline=base, correction="holm") if res.n >= 2]
+
+
 def _compared(metric: str) -> bool:
     """Whether paired tests apply to ``metric`` (not to reference properties or p-values)."""
-    from .metrics import METRICS
-
     info = METRICS.get(metric)
     return info is None or info.compared
 

@@ -136,11 +136,6 @@ def _instantiate(registry: Registry, spec: ComponentSpec) -> object:
     return cls(**dict(spec.params))
 
 
-def body_model_spec(scenario: Scenario, estimator: ComponentSpec) -> ComponentSpec | None:
-    """The body model ``estimator``'s runs use: its own override, else the scenario's."""
-    return scenario.body_model_for(estimator)
-
-
 def _recording(registry: Registry, spec: ComponentSpec, seeds: Sequence[int],
                repetition: int) -> tuple[Recording, int | None]:
     source = _instantiate(registry, spec)
@@ -158,7 +153,7 @@ def _recording(registry: Registry, spec: ComponentSpec, seeds: Sequence[int],
 
 def _trace_one(registry: Registry, scenario: Scenario, recording: Recording,
                spec: ComponentSpec) -> EstimatorTrace:
-    body_spec = body_model_spec(scenario, spec)
+    body_spec = scenario.body_model_for(spec)
     try:
         if recording.truth is None:
             raise InputDataError(f"recording {recording.name!r} has no ground truth to compare against")
@@ -275,7 +270,6 @@ def trace_scenario(scenario: Scenario, *, sources: Sequence[str] | None = None, 
 __all__ = [
     "EstimatorTrace",
     "Trace",
-    "body_model_spec",
     "representative_sources",
     "solve_pose",
     "trace_scenario",
