@@ -158,11 +158,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .. import quaternion as quat
+from ..estimators import kernels
 from ..estimators.strapdown import skew
 from ..validation import check_bool, check_number, check_positive
 from .base import Constraint, ConstraintResult, ImuSample, SensorJoint, carried
@@ -329,16 +331,19 @@ def measurement_matrix(v: FloatArray, up_parent: FloatArray, acc_var: float) -> 
     return -skew(v) @ (_I3 - (1.0 - rho) * np.outer(up_parent, up_parent))
 
 
-def heading_offset(q_parent: FloatArray, q_child: FloatArray, q_r: FloatArray) -> float:
+def heading_offset(q_parent: FloatArray, q_child: FloatArray, q_r: FloatArray) -> FloatArray:
     """Step 5: the turn ``δ`` (rad) about the world vertical that brings the child's
-    estimate ``q_child`` to the heading of ``q_parent ⊗ q_r``."""
+    estimate ``q_child`` to the heading of ``q_parent ⊗ q_r``; (4,) or (N, 4) inputs,
+    a 0-d or (N,) result."""
     e = quat.multiply(quat.multiply(q_parent, q_r), quat.conjugate(q_child))
-    return 2.0 * math.atan2(float(e[3]), float(e[0]))
+    return 2.0 * np.arctan2(e[..., 3], e[..., 0])
 
 
-def heading_std(p: FloatArray, up_parent: FloatArray) -> float:
-    """``σ_ψ = sqrt(uᵀ P_η u)``, rad: the 1σ of the relative heading."""
-    return math.sqrt(max(float(up_parent @ p[:3, :3] @ up_parent), 0.0))
+def heading_std(p: FloatArray, up_parent: FloatArray) -> FloatArray:
+    """``σ_ψ = sqrt(uᵀ P_η u)``, rad: the 1σ of the relative heading, for ``P`` (9, 9)
+    or its rotation block (..., 3, 3) and the vertical ``u`` (..., 3) in the parent frame."""
+    p_eta = p[..., :3, :3]
+    return np.sqrt(np.maximum(np.einsum("...i,...ij,...j->...", up_parent, p_eta, up_parent), 0.0))
 
 
 # -- one joint's filter -----------------------------------------------------------
@@ -445,50 +450,79 @@ class JointFilter:
     def correct(self, q_parent: FloatArray, q_child: FloatArray, relative_inclination: bool = False,
                 max_std: float = math.inf) -> tuple[FloatArray, float, float, float]:
         """The child's corrected orientation at the last sample fed (module docstring,
-        step 5).
-
-        Parameters
-        ----------
-        q_parent, q_child:
-            (4,) the parent's corrected and the child's (carried) estimate.
-        relative_inclination:
-            Hand on ``q_parent ⊗ q̂_r`` (else only its heading: ``q_child`` turned
-            about the vertical).
-        max_std:
-            While the relative heading's 1σ exceeds this (rad), the child keeps its
-            heading relative to the parent (``δ = 0``; with ``relative_inclination``
-            the relative tilt is still handed on).
+        step 5; :func:`correct_child` for one sample).
 
         Returns
         -------
-        ``(q_child (4,), δ rad, σ_ψ rad, horizontal acceleration m/s²)``: ``δ`` the turn
-        about the vertical applied (0 while held); the last is the parent-side
-        joint-centre specific force perpendicular to the vertical at the last
-        measurement (0 before the first).
+        ``(q_child (4,), δ rad, σ_ψ rad, horizontal acceleration m/s²)``.
         """
-        q_r = self.relative_now()
-        delta = heading_offset(q_parent, q_child, q_r)
-        up = up_in_sensor(q_parent)
-        std = heading_std(self.p, up)
-        horizontal = 0.0
-        if self.f_parent is not None:
-            f = self.f_parent
-            horizontal = float(np.linalg.norm(f - (f @ up) * up))
-        held = std > max_std
-        if relative_inclination:
-            q_out = quat.multiply(q_parent, q_r)
-            if held:  # the relative tilt, on the estimators' relative heading
-                q_out = quat.multiply(np.array([math.cos(0.5 * delta), 0.0, 0.0, -math.sin(0.5 * delta)]), q_out)
-        else:
-            q_out = q_child if held else quat.multiply(
-                np.array([math.cos(0.5 * delta), 0.0, 0.0, math.sin(0.5 * delta)]), q_child)
-        return q_out / math.sqrt(float(q_out @ q_out)), 0.0 if held else delta, std, horizontal
+        f = np.full(3, math.nan) if self.f_parent is None else self.f_parent
+        q_out, delta, std, horizontal = correct_child(q_parent, q_child, self.relative_now(), self.p[:3, :3], f,
+                                                      relative_inclination, max_std)
+        return q_out, float(delta), float(std), float(horizontal)
+
+
+def correct_child(q_parent: FloatArray, q_child: FloatArray, q_r: FloatArray, p_eta: FloatArray,
+                  f_parent: FloatArray, relative_inclination: bool, max_std: float
+                  ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Step 5: what the filter hands on, for one sample or (N,) samples at once.
+
+    Parameters
+    ----------
+    q_parent, q_child:
+        (4,) or (N, 4) the parent's corrected and the child's (carried) estimate,
+        sensor→world.
+    q_r:
+        (4,) or (N, 4) the filter's ``q̂_r`` predicted to the sample.
+    p_eta:
+        (3, 3) or (N, 3, 3) the rotation block of the filter's ``P``, rad².
+    f_parent:
+        (3,) or (N, 3) the parent-side joint-centre specific force of the last
+        measurement, m/s², NaN before the first.
+    relative_inclination:
+        Hand on ``q_parent ⊗ q̂_r`` (else only its heading: ``q_child`` turned about
+        the vertical).
+    max_std:
+        While the relative heading's 1σ exceeds this (rad), the child keeps its
+        heading relative to the parent (``δ = 0``; with ``relative_inclination`` the
+        relative tilt is still handed on).
+
+    Returns
+    -------
+    ``(q_child, δ rad, σ_ψ rad, horizontal acceleration m/s²)``: ``δ`` the turn about
+    the vertical applied (0 while held); the last is ``f_parent`` perpendicular to the
+    vertical (0 before the first measurement).
+    """
+    delta = heading_offset(q_parent, q_child, q_r)
+    up = up_in_sensor(q_parent)
+    std = heading_std(p_eta, up)
+    along = np.sum(f_parent * up, axis=-1)[..., None]
+    horizontal = np.nan_to_num(np.linalg.norm(f_parent - along * up, axis=-1), nan=0.0)
+    held = std > max_std
+    if relative_inclination:
+        q_out = quat.multiply(q_parent, q_r)
+        # held: the relative tilt, on the estimators' relative heading
+        q_out = np.where(held[..., None], quat.multiply(_about_vertical(-delta), q_out), q_out)
+    else:
+        q_out = np.where(held[..., None], q_child, quat.multiply(_about_vertical(delta), q_child))
+    return quat.normalize(q_out), np.where(held, 0.0, delta), std, horizontal
+
+
+def _about_vertical(angle: FloatArray) -> FloatArray:
+    """``Rz(angle)`` (..., 4) for angles (...,) in rad."""
+    half = 0.5 * np.asarray(angle, dtype=float)
+    zero = np.zeros_like(half)
+    return np.stack([np.cos(half), zero, zero, np.sin(half)], axis=-1)
 
 
 def up_in_sensor(q: FloatArray) -> FloatArray:
-    """The world's vertical in the sensor frame, ``R(q)^T e_z`` (3,), for a unit (4,) ``q``."""
-    w, x, y, z = (float(v) for v in q)
-    return np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
+    """The world's vertical in the sensor frame, ``R(q)^T e_z``, (3,) or (N, 3), for unit
+    (4,) or (N, 4) ``q``."""
+    if q.ndim == 1:  # one sample (the per-sample path): plain floats
+        w, x, y, z = (float(v) for v in q)
+        return np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)], axis=-1)
 
 
 def center_force(acc: FloatArray, omega: FloatArray, omega_dot: FloatArray, center: FloatArray) -> FloatArray:
@@ -675,19 +709,17 @@ class BallJointAcc(Constraint):
                 started.append(j)
         return started
 
-    def _fit_centers(self) -> None:
-        """Estimate the joint centres from the buffered window (module docstring)."""
+    def _fit_centers(self, window: Mapping[str, ImuSample]) -> None:
+        """Estimate the joint centres from the window's samples, sensor -> (W, 3) arrays
+        (module docstring)."""
         rate = self.rate_
         fits: dict[str, JointCenterFit] = {}
         for j in self._fit_joints:
-            gyr_a, acc_a, gyr_b, acc_b = (np.array([s[name].gyr if which == "gyr" else s[name].acc
-                                                    for s, _ in self._buffer])
-                                          for name, which in ((j.parent, "gyr"), (j.parent, "acc"),
-                                                              (j.child, "gyr"), (j.child, "acc")))
-            fit = estimate_joint_center(gyr_a, acc_a, gyr_b, acc_b, rate, joint_type=j.type,
+            a, b = window[j.parent], window[j.child]
+            fit = estimate_joint_center(a.gyr, a.acc, b.gyr, b.acc, rate, joint_type=j.type,
                                         smoothing_window=float(self.smoothing_window))
             if not fit.ok:
-                reason = f"joint centre not estimated from the first {len(self._buffer) / rate:g} s: {fit.failure}"
+                reason = f"joint centre not estimated from the first {a.gyr.shape[0] / rate:g} s: {fit.failure}"
                 if j in self.joints_:
                     self._center_failures.append(f"{j.name}: {reason}")
                 else:
@@ -731,7 +763,9 @@ class BallJointAcc(Constraint):
         if self._window_samples:
             self._buffer.append((dict(samples), dict(orientations)))
             if len(self._buffer) == self._window_samples:
-                self._fit_centers()
+                self._fit_centers({name: ImuSample(np.array([b[name].gyr for b, _ in self._buffer]),
+                                                   np.array([b[name].acc for b, _ in self._buffer]))
+                                   for name in samples})
                 started = self._start_filters()
                 for past, past_q in self._buffer[:-1]:   # catch up on the window (outputs already given)
                     for j in started:
@@ -760,6 +794,73 @@ class BallJointAcc(Constraint):
             if math.degrees(std) > float(self.max_heading_std_deg):
                 self._unobservable[j.name] += 1
         return q, values
+
+    def _apply_batch(self, samples: Mapping[str, ImuSample], orientations: Mapping[str, FloatArray]
+                     ) -> tuple[dict[str, FloatArray], dict[str, FloatArray]]:
+        """The whole recording at once: each joint's filter runs in the compiled kernel
+        (:mod:`.ball_joint_kernel`), then :func:`correct_child` on all samples; the same
+        numbers as :meth:`_update` sample by sample (which runs without the kernels)."""
+        kernel = kernels.load("ball_joint_kernel")
+        if kernel is None:
+            return super()._apply_batch(samples, orientations)
+        n = next(iter(orientations.values())).shape[0]
+        self._first_q = {s: np.array(q[0], dtype=float) for s, q in orientations.items()}
+        self._n = n
+        start = {j.name: 0 for j in self._start_filters()}
+        if self._window_samples and n >= self._window_samples:
+            w = self._window_samples
+            self._fit_centers({s: ImuSample(d.gyr[:w], d.acc[:w]) for s, d in samples.items()})
+            start.update({j.name: w - 1 for j in self._start_filters()})   # outputs corrected from the window's end
+            self._window_samples = 0
+        q = dict(orientations)
+        series: dict[str, FloatArray] = {}
+        max_std = math.radians(float(self.max_heading_std_deg))
+        for j in self.joints_:
+            child_in = carried(q[j.parent], orientations[j.parent], orientations[j.child])
+            delta, std, horizontal = np.zeros(n), np.full(n, self._settings.heading_std), np.zeros(n)
+            filt = self._filters.get(j.name)
+            if filt is None:
+                q[j.child] = child_in
+            else:
+                q_now, p_eta, f_parent = self._run_kernel(kernel, filt, samples[j.parent], samples[j.child],
+                                                          orientations[j.parent])
+                s0 = start[j.name]
+                out = np.array(child_in, dtype=float)
+                out[s0:], delta[s0:], std[s0:], horizontal[s0:] = correct_child(
+                    q[j.parent][s0:], child_in[s0:], q_now[s0:], p_eta[s0:], f_parent[s0:],
+                    bool(self.relative_inclination), max_std)
+                q[j.child] = out
+                measured = horizontal > 0.0
+                self._measured[j.name] = int(np.count_nonzero(measured))
+                self._horizontal_sq[j.name] = float(np.sum(horizontal[measured] ** 2))
+            series[f"{j.name}.heading_offset"] = delta
+            series[f"{j.name}.heading_std"] = np.degrees(std)
+            series[f"{j.name}.horizontal_acc"] = horizontal
+            self._unobservable[j.name] = int(np.count_nonzero(np.degrees(std) > float(self.max_heading_std_deg)))
+        return q, series
+
+    def _run_kernel(self, kernel: ModuleType, filt: JointFilter, a: ImuSample, b: ImuSample,
+                    q_parent: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Feed every sample through ``filt`` in the kernel; ``filt`` is left in the state
+        the per-sample path would leave it in. Returns the kernel's per-sample outputs."""
+        s = self._settings
+        up = up_in_sensor(q_parent)
+        q_r, p = filt.q_r.copy(), filt.p.copy()
+        bias = np.concatenate([filt.bias_a, filt.bias_b])
+        q_now, p_eta, f_parent, still = kernel.run(
+            a.gyr, a.acc, b.gyr, b.acc, up, filt.center_parent, filt.center_child, half=s.half, rate=s.rate,
+            q_diag=s.q_diag, acc_var=s.acc_var, still_rate=s.still_rate, still_samples=s.still_samples,
+            gyr_var=s.gyr_var, weights=(filt._acc_w, filt._gyr_w, filt._slope_w), q_r=q_r, p=p, bias=bias)
+        n = a.gyr.shape[0]
+        filt.q_r, filt.p, filt.bias_a, filt.bias_b, filt.still = q_r, p, bias[:3].copy(), bias[3:].copy(), still
+        filt.k = n - 1
+        rows = min(n, filt._window.shape[0])
+        window = np.concatenate([a.gyr, a.acc, b.gyr, b.acc, up], axis=1)[n - rows:]
+        filt._window[:] = 0.0
+        filt._window[filt._window.shape[0] - rows:] = window
+        last = f_parent[-1]
+        filt.f_parent = None if np.isnan(last[0]) else last.copy()
+        return q_now, p_eta, f_parent
 
     def _result(self, orientations: Mapping[str, FloatArray]) -> ConstraintResult:
         self._report()

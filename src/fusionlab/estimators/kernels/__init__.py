@@ -8,7 +8,10 @@ module repeats one of them on plain floats, and the estimator runs it in
 numbers: ``tests/test_kernels.py`` and ``tests/test_ahrs_kernels.py`` check every
 kernel against its reference to 1e-9 in the quaternion components. An estimator
 whose parameters a kernel cannot reproduce runs its reference; its ``backend_``
-says which ran (``"kernel"`` or ``"reference"``).
+says which ran (``"kernel"`` or ``"reference"``). The joint-constraint method
+``ball-joint-acc`` has its kernel beside it
+(:mod:`fusionlab.constraints.ball_joint_kernel`, checked against its per-sample
+filter by ``tests/test_constraint_kernels.py``), loaded the same way.
 
 numba is a dependency of fusionlab, so the kernels are on by default. Nothing
 here imports numba when fusionlab is imported: :data:`AVAILABLE` only looks for
@@ -33,7 +36,8 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["AVAILABLE", "KERNELS", "REASON", "as_input", "load", "status"]
 
-#: Kernel modules of this package, by name.
+#: Kernel modules, by name: those of this package, and the joint-constraint
+#: methods' (which live beside their references in :mod:`fusionlab.constraints`).
 KERNELS = (
     "zhou_hu_kernel",
     "strapdown_kernel",
@@ -41,7 +45,9 @@ KERNELS = (
     "mahony_kernel",
     "ekf_kernel",
     "complementary_kernel",
+    "ball_joint_kernel",
 )
+_ELSEWHERE = {"ball_joint_kernel": "fusionlab.constraints.ball_joint_kernel"}
 
 
 def _probe() -> tuple[bool, str]:
@@ -73,7 +79,7 @@ def load(name: str) -> ModuleType | None:
     if not AVAILABLE:
         return None
     try:
-        return importlib.import_module(f"{__name__}.{name}")
+        return importlib.import_module(_ELSEWHERE.get(name, f"{__name__}.{name}"))
     except ImportError as exc:
         AVAILABLE = False
         REASON = f"importing numba failed: {exc}"
