@@ -11,6 +11,7 @@ from fusionlab import figures, metrics
 from fusionlab import quaternion as quat
 from fusionlab.errors import ParameterError
 from fusionlab.figures.scenario import (
+    render_scenario_figures,
     result_figures,
     scenario_figures,
     trace_figures,
@@ -149,17 +150,34 @@ def test_figures_chosen_for_an_arm_scenario(arm, tmp_path):
     assert [f.stem for f in scenario_figures(sc, result, traces)] == stems
 
 
-def test_figures_drawn_by_pool_workers_are_the_same_files(arm, tmp_path):
+@pytest.mark.timing  # a process pool
+def test_figures_built_by_pool_workers_are_the_same_files(arm, tmp_path):
     from fusionlab.executors import ProcessExecutor
 
     sc, result, traces = arm
-    # fresh figures for each, as the report draws them
-    here = write_figures(scenario_figures(sc, result, traces)[:4], tmp_path / "here")
+    here = render_scenario_figures(sc, result, tmp_path / "here")
     with ProcessExecutor(2) as ex:
-        there = write_figures(scenario_figures(sc, result, traces)[:4], tmp_path / "pool",
-                              executor=ex)
-    assert [p.name for p in there] == [p.name for p in here]
-    assert all(a.read_bytes() == b.read_bytes() for a, b in zip(here, there, strict=True))
+        there = render_scenario_figures(sc, result, tmp_path / "pool", executor=ex)
+    # the files and descriptions scenario_figures chooses, in its order
+    chosen = scenario_figures(sc, result, traces)
+    assert [(f.stem, f.kind, f.caption, f.source) for f in here] == [
+        (f.stem, f.kind, f.caption, f.source) for f in chosen]
+    assert [(f.stem, f.kind, f.caption, f.source) for f in there] == [
+        (f.stem, f.kind, f.caption, f.source) for f in here]
+    assert [f.path for f in here] == [tmp_path / "here" / f"{f.stem}.png" for f in chosen]
+    assert all(a.path.read_bytes() == b.path.read_bytes() for a, b in zip(here, there, strict=True))
+    assert sorted(p.name for p in (tmp_path / "pool").iterdir()) == sorted(f"{f.stem}.png" for f in chosen)
+
+
+def test_two_labels_with_one_stem_keep_their_files_apart(tmp_path):
+    doc = {**ARM, "sources": [{"name": "synthetic-arm", "label": "a b", "params": ELEVATION},
+                              {"name": "synthetic-arm", "label": "a_b", "params": ELEVATION}],
+           "scenario": {"name": "stems", "repetitions": 1, "seed": 3}}
+    sc, result = _run(doc)
+    files = render_scenario_figures(sc, result, tmp_path)
+    assert "trajectories__a_b__1" in [f.stem for f in files] and "trajectories__a_b__2" in [f.stem for f in files]
+    assert len({f.path for f in files}) == len(files) and all(f.path.is_file() for f in files)
+    assert {f.source for f in files if f.stem == "trajectories__a_b__2"} == {"a_b"}
 
 
 def test_orientation_figure_plots_the_traces_segments(arm):

@@ -275,9 +275,8 @@ def run_and_store(scenario: Scenario, directory: str | Path, *, sha256: str = ""
             # the runs' executor, if it is a started one, also draws the figures
             ex = run_options.get("executor")
             ex = ex if isinstance(ex, Executor) and ex.started else None
-            for fig, path in render_scenario_figures(scenario, result, d / "figures", registry=reg, plan=plan,
-                                                     executor=ex):
-                written.append(FigureEntry(path.relative_to(d).as_posix(), fig.caption, fig.kind, fig.source))
+            for fig in render_scenario_figures(scenario, result, d / "figures", registry=reg, plan=plan, executor=ex):
+                written.append(FigureEntry(fig.path.relative_to(d).as_posix(), fig.caption, fig.kind, fig.source))
         except Exception as exc:  # noqa: BLE001 - the numbers stand without their pictures
             figures_error = describe_error(exc)
     for stale in set(old_figures) - {f.file for f in written}:

@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -126,6 +127,11 @@ class Trace:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "estimators", MappingProxyType(dict(self.estimators)))
+
+    def __reduce__(self) -> tuple[type[Trace], tuple[Any, ...]]:
+        # a mapping proxy cannot be pickled: a trace travels to a figure worker as its fields
+        return (Trace, (self.scenario, self.source, self.repetition, self.seed, self.recording,
+                        dict(self.estimators)))
 
     @property
     def scored(self) -> BoolArray:

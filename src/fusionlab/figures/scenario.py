@@ -27,9 +27,11 @@ run to run.
 
 from __future__ import annotations
 
-import pickle
-from collections.abc import Iterable, Mapping, Sequence
+import shutil
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import partial
+from itertools import chain
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -38,7 +40,7 @@ import numpy as np
 from .. import metrics
 from .. import quaternion as quat
 from ..metrics import JOINT_TARGETS
-from . import DEFAULT_DPI, FigureData, save_png
+from . import DEFAULT_DPI, FigureData
 from .bars import error_bars
 from .histograms import error_histograms
 from .sweeps import metric_against_parameter
@@ -95,6 +97,11 @@ class ScenarioFigure:
     caption: str
     figure: FigureData
     source: str | None = None
+
+
+#: A picklable call that builds some of a scenario's figures: the unit of work
+#: :func:`render_scenario_figures` gives a worker.
+FigureJob = Callable[[], list[ScenarioFigure]]
 
 
 def file_stem(*parts: str) -> str:
@@ -327,24 +334,50 @@ def _parameter_unit(scenario: Scenario, sweep: Any) -> str:
     return unit_of(sweep.param, documented_parameters(cls).get(sweep.param, ""))
 
 
-def _sweep_figures(scenario: Scenario, rows: Sequence[Mapping[str, Any]]) -> list[ScenarioFigure]:
-    """A metric against every numeric swept parameter (its ``results.csv`` column), one
-    line per estimator (a source sweep) or per source (an estimator or body-model sweep),
-    the other swept parameters of the same component in the line's label."""
+@dataclass(frozen=True)
+class _Sweep:
+    """What a sweep figure needs of its scenario: the swept column, whose parameter
+    (``target`` as in ``[[sweeps]]``), the parameter's unit."""
+
+    column: str
+    target: str
+    param: str
+    unit: str
+
+
+@dataclass(frozen=True)
+class _Sweeps:
+    sweeps: tuple[_Sweep, ...]
+    written_labels: Mapping[str, str]   # estimator label -> the label as written in the file
+
+
+def _sweeps(scenario: Scenario, rows: Sequence[Mapping[str, Any]]) -> _Sweeps | None:
+    """The scenario's sweeps for :func:`_sweep_figures`, or ``None`` if it has none to draw."""
     from ..results import sweep_columns
 
     columns = sweep_columns(scenario)
+    if not columns or not _swept_metrics({r["metric"] for r in rows}):
+        return None
+    return _Sweeps(tuple(_Sweep(c, sw.target, sw.param, _parameter_unit(scenario, sw)) for c, sw in columns),
+                   {e.label: e.written_label for e in scenario.estimators})
+
+
+def _sweep_figures(rows: Sequence[Mapping[str, Any]], info: _Sweeps) -> list[ScenarioFigure]:
+    """A metric against every numeric swept parameter (its ``results.csv`` column), one
+    line per estimator (a source sweep) or per source (an estimator or body-model sweep),
+    the other swept parameters of the same component in the line's label."""
+    columns = info.sweeps
     metrics = _swept_metrics({r["metric"] for r in rows})
-    estimators = {e.label: e for e in scenario.estimators}
     several_sources = len({r.get("source") for r in rows}) > 1
     out = []
-    for column, sweep in columns:
+    for sweep in columns:
+        column = sweep.column
         values = {r[column] for r in rows if r.get(column) is not None}
         if len(values) < 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
             continue
         over_sources = sweep.target.startswith("sources.")
         target_label = "body model" if sweep.target == "body_model" else sweep.target.split(".", 1)[1]
-        others = [c for c, sw in columns if sw.target == sweep.target and c != column]
+        others = [sw.column for sw in columns if sw.target == sweep.target and sw.column != column]
         for metric in metrics:
             lines = []
             for r in rows:
@@ -355,14 +388,13 @@ def _sweep_figures(scenario: Scenario, rows: Sequence[Mapping[str, Any]]) -> lis
                 elif sweep.target != "body_model":
                     line = str(r["source"])
                 else:  # every estimator once per body-model variant
-                    spec = estimators.get(r["estimator"])
-                    line = spec.written_label if spec is not None else str(r["estimator"])
+                    line = info.written_labels.get(r["estimator"], str(r["estimator"]))
                     line += f", {r['source']}" if several_sources else ""
                 line += "".join(f", {c}={r[c]}" for c in others if r.get(c) is not None)
                 lines.append({**r, "line": line})
             if not lines:
                 continue
-            unit = _parameter_unit(scenario, sweep)
+            unit = sweep.unit
             what = {"body_model": "the body model"}.get(sweep.target, f"{'source' if over_sources else 'estimator'} "
                                                                       f"{target_label}")
             x_label = f"{sweep.param}" + (f" ({unit})" if unit else "")
@@ -384,34 +416,43 @@ def _sweep_figures(scenario: Scenario, rows: Sequence[Mapping[str, Any]]) -> lis
     return out
 
 
-def result_figures(scenario: Scenario, result: Any) -> list[ScenarioFigure]:
-    """The figures built from the result rows: error bars per source, ΔD/D against sweeps.
-
-    ``result`` is a :class:`fusionlab.results.ScenarioResult` or its tidy rows.
-    """
+def result_figure_jobs(scenario: Scenario, result: Any) -> list[FigureJob]:
+    """The row figures of :func:`result_figures` as jobs, each a picklable call that
+    builds some of them (the bars of one source, of one estimator across sources,
+    the sweeps), in that order."""
     rows = [r for r in _rows(result) if r.get("value") is not None]
     if not rows:
         return []
     estimators = [e.label for e in scenario.estimators]
     sources = [s.label for s in scenario.sources]
     body = scenario.body_model is not None or any(getattr(e, "body_model", None) for e in scenario.estimators)
-    out: list[ScenarioFigure] = []
+    jobs: list[FigureJob] = []
     for src in sources:
-        if not any(r.get("source") == src for r in rows):
+        mine = [r for r in rows if r.get("source") == src]
+        if not mine:
             continue
-        groups = [e for e in estimators if any(r.get("source") == src and r.get("estimator") == e
-                                               for r in rows)]
-        out += _bar_figures(rows, {"source": src}, "estimator", groups, src, f"source {src}",
-                            body_model=body)
+        groups = [e for e in estimators if any(r.get("estimator") == e for r in mine)]
+        jobs.append(partial(_bar_figures, mine, {"source": src}, "estimator", groups, src, f"source {src}",
+                            body_model=body))
     if len(sources) > 1 and getattr(scenario, "paired", "estimators") == "sources":
         for est in estimators:
-            groups = [s for s in sources if any(r.get("source") == s and r.get("estimator") == est
-                                                for r in rows)]
+            mine = [r for r in rows if r.get("estimator") == est]
+            groups = [s for s in sources if any(r.get("source") == s for r in mine)]
             if len(groups) > 1:
-                out += _bar_figures(rows, {"estimator": est}, "source", groups,
-                                    f"by_source/{est}", f"estimator {est} across sources", body_model=body)
-    out += _sweep_figures(scenario, rows)
-    return out
+                jobs.append(partial(_bar_figures, mine, {"estimator": est}, "source", groups,
+                                    f"by_source/{est}", f"estimator {est} across sources", body_model=body))
+    sweeps = _sweeps(scenario, rows)
+    if sweeps:
+        jobs.append(partial(_sweep_figures, rows, sweeps))
+    return jobs
+
+
+def result_figures(scenario: Scenario, result: Any) -> list[ScenarioFigure]:
+    """The figures built from the result rows: error bars per source, ΔD/D against sweeps.
+
+    ``result`` is a :class:`fusionlab.results.ScenarioResult` or its tidy rows.
+    """
+    return [f for job in result_figure_jobs(scenario, result) for f in job()]
 
 
 def scenario_figures(scenario: Scenario, result: Any, traces: Iterable[Trace] = ()) -> list[ScenarioFigure]:
@@ -431,75 +472,113 @@ def scenario_figures(scenario: Scenario, result: Any, traces: Iterable[Trace] = 
     for trace in traces:
         out += trace_figures(trace, baseline=scenario.baseline)
     out += result_figures(scenario, result)
-    stems = [f.stem for f in out]
+    stems = unique_stems([f.stem for f in out])
+    return [f if f.stem == stem else ScenarioFigure(stem, f.kind, f.caption, f.figure, f.source)
+            for f, stem in zip(out, stems, strict=True)]
+
+
+def unique_stems(stems: Sequence[str]) -> list[str]:
+    """``stems`` with every stem that occurs more than once numbered (``__1``, ``__2``, …
+    in order): two labels reduced to the same stem keep their files apart."""
     dupes = {s for s in stems if stems.count(s) > 1}
-    if dupes:  # two labels reduced to the same stem: keep every file apart
-        seen: dict[str, int] = {}
-        fixed = []
-        for f in out:
-            if f.stem in dupes:
-                seen[f.stem] = seen.get(f.stem, 0) + 1
-                f = ScenarioFigure(f"{f.stem}__{seen[f.stem]}", f.kind, f.caption, f.figure, f.source)
-            fixed.append(f)
-        out = fixed
+    seen: dict[str, int] = {}
+    out = []
+    for stem in stems:
+        if stem in dupes:
+            seen[stem] = seen.get(stem, 0) + 1
+            stem = f"{stem}__{seen[stem]}"
+        out.append(stem)
     return out
 
 
 def write_figures(figures: Iterable[ScenarioFigure], directory: str | Path, *,
-                  dpi: float = DEFAULT_DPI, executor: Executor | None = None) -> list[Path]:
-    """Save each figure as ``directory/<stem>.png``; the paths, in order.
-
-    Drawing a figure is most of its cost. With an ``executor`` whose workers are
-    other processes (a process pool, Dask), each figure travels to a worker pickled
-    and is drawn and written there, several at a time: the same bytes (a pickled
-    matplotlib figure renders identically) in less wall time. Otherwise, and on the
-    serial executor, they are drawn here one after the other.
-    """
+                  dpi: float = DEFAULT_DPI) -> list[Path]:
+    """Save each figure as ``directory/<stem>.png``; the paths, in order."""
     d = Path(directory)
-    figures = list(figures)
-    if executor is None or executor.in_process:
-        return [f.figure.save(d / f"{f.stem}.png", dpi=dpi) for f in figures]
-    from ..executors import Task, ordered_map
-
-    paths = [d / f"{f.stem}.png" for f in figures]
-    tasks = (Task(_save_pickled, (pickle.dumps(f.figure.figure), path, dpi))
-             for f, path in zip(figures, paths, strict=True))
-    for _ in ordered_map(executor, tasks):
-        pass
-    return paths
+    return [f.figure.save(d / f"{f.stem}.png", dpi=dpi) for f in figures]
 
 
-def _save_pickled(figure: bytes, path: Path, dpi: float) -> None:
-    """The worker's side of :func:`write_figures`."""
-    save_png(pickle.loads(figure), path, dpi)  # noqa: S301 - our own figure, from this run
+@dataclass(frozen=True)
+class FigureFile:
+    """A figure written by :func:`render_scenario_figures`: a :class:`ScenarioFigure`'s
+    description without its matplotlib objects, and where it is."""
+
+    stem: str
+    kind: str
+    caption: str
+    source: str | None
+    path: Path
+
+
+def _draw(job: FigureJob, directory: Path, dpi: float) -> list[tuple[str, str, str, str | None]]:
+    """Build the figures of ``job`` and save them as ``directory/<stem>.png`` (a worker's
+    task, or the in-process path); returns what :class:`FigureFile` needs but the path."""
+    out = []
+    for f in job():
+        f.figure.save(directory / f"{f.stem}.png", dpi=dpi)
+        out.append((f.stem, f.kind, f.caption, f.source))
+        del f
+    return out
 
 
 def render_scenario_figures(scenario: Scenario, result: Any, directory: str | Path, *,
                             registry: Registry | None = None, plan: Plan | None = None,
-                            dpi: float = DEFAULT_DPI,
-                            executor: Executor | None = None) -> list[tuple[ScenarioFigure, Path]]:
-    """Trace the scenario (:func:`fusionlab.traces.trace_scenario`), choose its figures, save them.
+                            dpi: float = DEFAULT_DPI, executor: Executor | None = None) -> list[FigureFile]:
+    """Trace the scenario (one trial per source, :func:`fusionlab.traces.trace_trial`),
+    choose its figures (:func:`scenario_figures`), save them as ``directory/<stem>.png``.
 
-    Returns (figure, path) pairs in order. The figures' matplotlib objects are kept
-    only until saved. ``executor``: where the figures are drawn (:func:`write_figures`).
+    With an ``executor`` whose workers are other processes (a process pool, Dask),
+    the figures are built and drawn there, several at a time — the row figures
+    first, each traced trial's as soon as it is traced here — and only their data
+    (rows, traces) travels: the same files in less wall time. Otherwise, and on the
+    serial executor, they are drawn here one after the other. Returns the figures
+    in :func:`scenario_figures`'s order.
     """
-    from ..traces import trace_scenario
+    from ..traces import representative_sources, trace_trial
 
+    d = Path(directory)
     plan = plan if plan is not None else getattr(result, "plan", None)
-    traces = trace_scenario(scenario, registry=registry, plan=plan)
-    figures = scenario_figures(scenario, result, traces)
-    paths = write_figures(figures, directory, dpi=dpi, executor=executor)
-    return list(zip(figures, paths, strict=True))
+    row_jobs = result_figure_jobs(scenario, result)
+    sources = representative_sources(scenario)
+
+    def trace_job(source: str) -> FigureJob:
+        trace = trace_trial(scenario, source, 0, registry=registry, plan=plan)
+        return partial(trace_figures, trace, baseline=scenario.baseline)
+
+    parts = d / ".parts"
+    if executor is None or executor.in_process:
+        jobs = [trace_job(s) for s in sources] + row_jobs
+        drawn = [_draw(job, parts / str(i), dpi) for i, job in enumerate(jobs)]
+    else:
+        from ..executors import Task, ordered_map
+
+        # the row figures need no tracing: submitted first, drawn while the trials are traced
+        first = [Task(_draw, (job, parts / str(len(sources) + i), dpi)) for i, job in enumerate(row_jobs)]
+        traced = (Task(_draw, (trace_job(s), parts / str(i), dpi)) for i, s in enumerate(sources))
+        results = list(ordered_map(executor, chain(first, traced)))
+        drawn = results[len(first):] + results[:len(first)]
+    made = [(i, *meta) for i, metas in enumerate(drawn) for meta in metas]
+    stems = unique_stems([stem for _, stem, *_ in made])
+    out = []
+    for (i, stem, kind, caption, source), final in zip(made, stems, strict=True):
+        path = d / f"{final}.png"
+        (parts / str(i) / f"{stem}.png").replace(path)
+        out.append(FigureFile(final, kind, caption, source, path))
+    shutil.rmtree(parts, ignore_errors=True)
+    return out
 
 
 __all__ = [
     "BAR_FAMILIES",
     "SWEPT_METRIC",
+    "FigureFile",
     "ScenarioFigure",
     "file_stem",
     "render_scenario_figures",
+    "result_figure_jobs",
     "result_figures",
     "scenario_figures",
     "trace_figures",
+    "unique_stems",
     "write_figures",
 ]
