@@ -63,6 +63,29 @@ def test_flipped_bit_fails_checksum_and_next_frame_survives():
     invariant(p)
 
 
+def test_a_preamble_inside_a_corrupted_frame_is_not_a_second_checksum_error():
+    # one corrupted MTData message whose payload happens to hold a plausible header (seen
+    # in the emulator's --corrupt-checksums session: 5 errors counted for 4 messages)
+    frames = _mtdata_frames(6)
+    bad = bytearray(frames[2])
+    bad[10:14] = bytes([0xFA, 0xFF, MID.MTData, DATA_LENGTH])  # a false header, the configured length
+    bad[-1] ^= 0x01
+    stream = b"".join(frames[:2]) + bytes(bad) + b"".join(frames[3:])
+    false_start = 2 * 59 + 10
+    assert sum(stream[false_start + 1 : false_start + 59]) & 0xFF  # its own checksum fails too
+    p = StreamParser(length_check=standard_length_check)
+    p.configured_lengths = {MID.MTData: DATA_LENGTH}
+    assert p.feed(stream) == [decode_frame(f) for i, f in enumerate(frames) if i != 2]
+    assert p.stats.checksum_errors == 1 and p.stats.messages == 5
+    assert p.stats.bytes_skipped == 59
+    checks = [(c.offset, "not counted again" in c.detail) for c in p.problems if c.kind == "checksum"]
+    assert checks == [(2 * 59, False), (false_start, True)]
+    invariant(p)
+    # a second corrupted frame after it is counted again
+    p.feed(bytes(bad))
+    assert p.stats.checksum_errors == 2
+
+
 def test_truncated_message_followed_by_good_ones():
     # The cut frame claims 40 payload bytes; the good frames that follow lie inside its claimed
     # extent, so they are only found because the search resumes right after the false preamble.
