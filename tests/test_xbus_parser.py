@@ -86,6 +86,22 @@ def test_a_preamble_inside_a_corrupted_frame_is_not_a_second_checksum_error():
     assert p.stats.checksum_errors == 2
 
 
+def test_corrupted_frames_back_to_back_count_one_each_whatever_their_payloads_claim():
+    # a false header inside the first corrupted frame claims a length reaching over the
+    # next two corrupted frames: they still count (seen in the emulator's checksum burst)
+    frames = _mtdata_frames(8)
+    bad = [bytearray(f) for f in frames[2:5]]
+    bad[0][10:14] = bytes([0xFA, 0xFF, MID.MTData, 200])  # 205 bytes: past frames 3 and 4
+    for b in bad:
+        b[-1] ^= 0x01
+    stream = b"".join(frames[:2]) + b"".join(bytes(b) for b in bad) + b"".join(frames[5:])
+    p = StreamParser(length_check=standard_length_check)
+    p.configured_lengths = {MID.MTData: DATA_LENGTH}
+    assert p.feed(stream) == [decode_frame(f) for i, f in enumerate(frames) if i not in (2, 3, 4)]
+    assert p.stats.checksum_errors == 3 and p.stats.bytes_skipped == 3 * 59
+    invariant(p)
+
+
 def test_truncated_message_followed_by_good_ones():
     # The cut frame claims 40 payload bytes; the good frames that follow lie inside its claimed
     # extent, so they are only found because the search resumes right after the false preamble.

@@ -112,8 +112,8 @@ class ParserStats:
     bytes_in_messages: int = 0
     bytes_skipped: int = 0
     messages: int = 0
-    #: Candidate frames whose checksum failed, not counting those that start inside an
-    #: earlier one (a preamble within a corrupted message's bytes is the same damage).
+    #: Candidate frames whose checksum failed, not counting those that start inside the
+    #: last counted one (a preamble within a corrupted message's bytes is the same damage).
     checksum_errors: int = 0
     bad_lengths: int = 0
     unconfirmed: int = 0
@@ -311,7 +311,7 @@ class StreamParser:
         self._base = 0  # stream offset of self._buf[0]
         self._garbage_start: int | None = None
         self._garbage_run = 0
-        self._bad_end = 0  # stream offset just past the last candidate whose checksum failed
+        self._bad_end = 0  # stream offset just past the last counted frame whose checksum failed
         self.stats = ParserStats()
         self.problems: deque[Problem] = deque(maxlen=self.max_problems)
         self.truncation: Truncation | None = None
@@ -525,7 +525,9 @@ class StreamParser:
                     self._reject(pos, "checksum", size, f"bad checksum in {size}-byte frame "
                                  f"(MID 0x{mid:02X}) at byte {offset}")
                     stats.checksum_errors += 1
-                self._bad_end = max(self._bad_end, offset + size)
+                    # only a counted frame sets the span: a false candidate inside it may claim
+                    # a length reaching over the next (corrupted) frames, which count on their own
+                    self._bad_end = offset + size
                 pos += 1
                 continue
             if (configured and configured.get(mid) != length and pos + size < n
