@@ -23,21 +23,56 @@ from fusionlab.xbus.session import ConnectionLost, DeviceTimeout
 pytestmark = pytest.mark.timing
 
 
+#: Generous bound for an event of the emulator's thread, s (a loaded 2-core machine).
+WAIT = 60.0
+
+
 def _session(emu: Emulator, flags, n: int, **source):
-    """``n`` samples of a session, the fault flags armed after its first 5 samples
-    (SAMPLE counted from the next sample the emulator makes, as the command counts
-    them from a session's first)."""
+    """At least ``n`` samples of a session, the fault flags armed after its first 5
+    samples (SAMPLE counted from the next sample the emulator makes, as the command
+    counts them from a session's first), and read on until the session has read the
+    first sample after every drop, corruption and garbage fault: with ``realtime=False``
+    the emulator runs ahead of the reader by as much as the pseudo-terminal holds
+    (about 70 frames), so ``n`` samples alone may all predate the faults."""
     stream = MtxSource(emu.path, rate=50.0, timeout=0.3, **source).stream()
     try:
         samples = [next(stream) for _ in range(5)]
         base = len(emu.sent_samples)  # every later index is still to come
         plan = _fault_plan(_parser().parse_args(["emulate", "mtx", *flags]))
-        for register, _ in plan:
-            register(emu, base)
+        faults = [register(emu, base) for register, _ in plan]
         samples += [next(stream) for _ in range(n - 5)]
+        watched = [f for f in faults if f.kind in ("drop", "corrupt", "garbage")]
+        for f in watched:
+            assert f.wait(WAIT), f"the emulator did not apply its {f.kind} fault"
+        if watched:
+            first = min(f.applied_at for f in watched)
+            spoilt = sum(f.arg for f in watched if f.kind in ("drop", "corrupt"))
+            # the first sample sent intact after the faults have dropped or corrupted
+            # every sample they were to (they may overlap and shift one another)
+            clean = emu.wait_until(lambda e: _first_clean(e.sent_samples, first, spoilt) is not None, WAIT)
+            assert clean, "the emulator did not send an intact sample after its faults"
+            counter = emu.sent_samples[_first_clean(emu.sent_samples, first, spoilt)].counter
+            for _ in range(100_000):
+                if any(s.counter == counter for s in samples[5:]):
+                    break
+                samples.append(next(stream))
+            else:
+                raise AssertionError(f"the session never read the sample with counter {counter}")
     finally:
         stream.close()
     return samples, [line for _, line in plan]
+
+
+def _first_clean(sent, first: int, spoilt: int) -> int | None:
+    """Index of the first sample from ``first`` on that was sent intact after ``spoilt``
+    dropped or corrupted ones, or ``None`` if it has not been sent yet."""
+    hits = 0
+    for i in range(first, len(sent)):
+        if sent[i].dropped or sent[i].corrupted:
+            hits += 1
+        elif hits >= spoilt:
+            return i
+    return None
 
 
 def test_drop_and_checksum_flags_reach_the_session():
@@ -48,7 +83,7 @@ def test_drop_and_checksum_flags_reach_the_session():
     last = samples[-1].status
     assert last.checksum_errors == 4
     assert last.dropped_samples == 24 + 4  # a corrupted message is a lost sample too
-    assert samples[-1].counter - samples[0].counter == 59 + 28
+    assert samples[-1].counter - samples[0].counter == len(samples) - 1 + 28
 
 
 def test_garbage_flag_is_skipped_and_counted():
@@ -57,7 +92,7 @@ def test_garbage_flag_is_skipped_and_counted():
     assert lines == ["send 300 random bytes at sample 3 of the session"]
     assert samples[-1].status.bytes_skipped >= 250  # the random bytes minus any they happen to frame
     assert samples[-1].status.dropped_samples == 0
-    assert [s.counter for s in samples] == list(range(samples[0].counter, samples[0].counter + 40))
+    assert [s.counter for s in samples] == list(range(samples[0].counter, samples[0].counter + len(samples)))
 
 
 def test_stall_flag_and_the_data_timeout():
