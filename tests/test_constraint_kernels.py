@@ -10,13 +10,13 @@ import pytest
 
 from fusionlab.constraints import ball_joint
 from fusionlab.constraints.ball_joint import BallJointAcc
-from fusionlab.constraints.base import SensorJoint
 from fusionlab.estimators import kernels
 from fusionlab.estimators.zhou_hu import ZhouHuKF
-from fusionlab.kinematics.joints import Joint
 from fusionlab.recording import ImuData, Recording
 from fusionlab.runner import estimate_sensors
 from fusionlab.sources.synthetic.source import SyntheticArmSource
+
+from .test_ball_joint import arm_joints
 
 needs_kernels = pytest.mark.skipif(not kernels.AVAILABLE, reason=f"kernels off: {kernels.REASON}")
 
@@ -31,19 +31,10 @@ def trial(rate: float, duration: float = 30.0, trunk_deg: float = 12.0) -> tuple
     return rec, estimate_sensors(ZhouHuKF(), rec, "static")
 
 
-def joints(rec: Recording, declared: bool) -> tuple[SensorJoint, ...]:
-    """Shoulder and elbow (the method acts on the shoulder, the forearm is carried)."""
-    centers = rec.meta["joint_centers"]
-    chain = (Joint("shoulder", "spherical", "trunk", "upper_arm", centers=centers["shoulder"] if declared else None),
-             Joint("elbow", "2dof", "upper_arm", "forearm", axes=rec.meta["joint_axes"]["elbow"]["2dof"],
-                   centers=centers["elbow"] if declared else None))
-    return tuple(SensorJoint(j, j.parent, j.child) for j in chain)
-
-
 def reference(monkeypatch, method: BallJointAcc, rec: Recording, q: dict[str, np.ndarray], declared: bool):
     with monkeypatch.context() as m:
         m.setattr(kernels, "AVAILABLE", False)
-        return method.apply(rec.sensors, q, rate=rec.rate, joints=joints(rec, declared))
+        return method.apply(rec.sensors, q, rate=rec.rate, joints=arm_joints(rec, declared))
 
 
 def assert_same(got, want) -> None:
@@ -83,7 +74,7 @@ CASES = {
 def test_the_kernel_equals_the_per_sample_filter(monkeypatch, case, rate):
     params, declared = CASES[case]
     rec, q = trial(rate)
-    got = BallJointAcc(**params).apply(rec.sensors, q, rate=rec.rate, joints=joints(rec, declared))
+    got = BallJointAcc(**params).apply(rec.sensors, q, rate=rec.rate, joints=arm_joints(rec, declared))
     want = reference(monkeypatch, BallJointAcc(**params), rec, q, declared)
     assert_same(got, want)
     assert got.ok or case == "held often"
@@ -92,7 +83,7 @@ def test_the_kernel_equals_the_per_sample_filter(monkeypatch, case, rate):
 @needs_kernels
 def test_a_run_shorter_than_the_centre_window_fails_alike(monkeypatch):
     rec, q = trial(25.0, duration=12.0)
-    got = BallJointAcc(center_window=20.0).apply(rec.sensors, q, rate=rec.rate, joints=joints(rec, False))
+    got = BallJointAcc(center_window=20.0).apply(rec.sensors, q, rate=rec.rate, joints=arm_joints(rec, False))
     want = reference(monkeypatch, BallJointAcc(center_window=20.0), rec, q, False)
     assert_same(got, want)
     assert any("not estimated: the run has 12" in f for f in got.failures)
@@ -101,7 +92,7 @@ def test_a_run_shorter_than_the_centre_window_fails_alike(monkeypatch):
 @needs_kernels
 def test_an_unobservable_shoulder_fails_alike(monkeypatch):
     rec, q = trial(25.0, trunk_deg=0.0)
-    got = BallJointAcc().apply(rec.sensors, q, rate=rec.rate, joints=joints(rec, True))
+    got = BallJointAcc().apply(rec.sensors, q, rate=rec.rate, joints=arm_joints(rec, True))
     want = reference(monkeypatch, BallJointAcc(), rec, q, True)
     assert_same(got, want)
     assert got.failures and "unobservable" in got.failures[0]
@@ -123,7 +114,7 @@ def test_the_batch_path_runs_the_kernel_not_the_reference(monkeypatch):
     monkeypatch.setattr(mod, "run", spy)
     monkeypatch.setattr(ball_joint.JointFilter, "feed", refuse)
     rec, q = trial(25.0)
-    result = BallJointAcc().apply(rec.sensors, q, rate=rec.rate, joints=joints(rec, True))
+    result = BallJointAcc().apply(rec.sensors, q, rate=rec.rate, joints=arm_joints(rec, True))
     assert result.ok and calls == [1]
 
 
@@ -134,12 +125,12 @@ def test_the_kernel_leaves_the_filter_in_the_per_sample_state(monkeypatch):
     half = len(rec.sensors["trunk"].time) // 2
     method = BallJointAcc()
     first = {s: ImuData(d.time[:half], d.gyr[:half], d.acc[:half]) for s, d in rec.sensors.items()}
-    method.apply(first, {s: v[:half] for s, v in q.items()}, rate=rec.rate, joints=joints(rec, True))
+    method.apply(first, {s: v[:half] for s, v in q.items()}, rate=rec.rate, joints=arm_joints(rec, True))
     filt = method._filters["shoulder"]
     with monkeypatch.context() as m:
         m.setattr(kernels, "AVAILABLE", False)
         fresh = BallJointAcc()
-        fresh.apply(first, {s: v[:half] for s, v in q.items()}, rate=rec.rate, joints=joints(rec, True))
+        fresh.apply(first, {s: v[:half] for s, v in q.items()}, rate=rec.rate, joints=arm_joints(rec, True))
     ref = fresh._filters["shoulder"]
     assert filt.k == ref.k and filt.still == ref.still
     assert np.max(np.abs(filt.q_r - ref.q_r)) <= TOL and np.max(np.abs(filt.p - ref.p)) <= TOL
