@@ -854,10 +854,10 @@ class BallJointAcc(Constraint):
         n = a.gyr.shape[0]
         filt.q_r, filt.p, filt.bias_a, filt.bias_b, filt.still = q_r, p, bias[:3].copy(), bias[3:].copy(), still
         filt.k = n - 1
-        rows = min(n, filt._window.shape[0])
-        window = np.concatenate([a.gyr, a.acc, b.gyr, b.acc, up], axis=1)[n - rows:]
+        rows = min(n, filt._window.shape[0])  # the last samples fed, as feed() keeps them
         filt._window[:] = 0.0
-        filt._window[filt._window.shape[0] - rows:] = window
+        filt._window[filt._window.shape[0] - rows:] = np.concatenate(
+            [x[n - rows:] for x in (a.gyr, a.acc, b.gyr, b.acc, up)], axis=1)
         last = f_parent[-1]
         filt.f_parent = None if np.isnan(last[0]) else last.copy()
         return q_now, p_eta, f_parent

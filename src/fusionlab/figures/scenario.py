@@ -517,7 +517,6 @@ def _draw(job: FigureJob, directory: Path, dpi: float) -> list[tuple[str, str, s
     for f in job():
         f.figure.save(directory / f"{f.stem}.png", dpi=dpi)
         out.append((f.stem, f.kind, f.caption, f.source))
-        del f
     return out
 
 
