@@ -46,7 +46,7 @@ import math
 
 import numpy as np
 
-from fusionlab import metrics
+from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
 from fusionlab.constraints import SensorJoint
 from fusionlab.constraints.ball_joint import BallJointAcc

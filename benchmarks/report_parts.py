@@ -11,9 +11,9 @@ stages are wrapped with CPU timers (``time.process_time``), per scenario:
 
 * runs — iterating :func:`fusionlab.runner.run_scenario` (simulation, estimators,
   body model, metrics);
-* tables — :meth:`fusionlab.results.ScenarioResult.write` (statistics, bootstrap
+* tables — :meth:`fusionlab.analysis.results.ScenarioResult.write` (statistics, bootstrap
   CIs, results.csv/json, the summary tables);
-* traces — :func:`fusionlab.traces.trace_scenario` (one trial per source re-run
+* traces — :func:`fusionlab.analysis.traces.trace_scenario` (one trial per source re-run
   with its time series kept);
 * building — :func:`fusionlab.figures.scenario.scenario_figures` (the matplotlib
   figures created and filled);
@@ -48,10 +48,10 @@ def main() -> int:
     args = parser.parse_args()
 
     import fusionlab.figures.scenario as figures
-    import fusionlab.report as report
-    import fusionlab.traces as traces
+    import fusionlab.analysis.report as report
+    import fusionlab.analysis.traces as traces
     from fusionlab.cli.main import main as fusionlab_main
-    from fusionlab.results import ScenarioResult
+    from fusionlab.analysis.results import ScenarioResult
 
     cpu: dict[str, dict[str, float]] = collections.defaultdict(lambda: collections.defaultdict(float))
     current = ["?"]

@@ -12,9 +12,9 @@ import pytest
 from fusionlab import quaternion as quat
 from fusionlab.cli.main import main
 from fusionlab.estimators.strapdown import Strapdown
-from fusionlab.metrics import METRICS
+from fusionlab.analysis.metrics import METRICS
 from fusionlab.registry import get_registry
-from fusionlab.results import ScenarioResult
+from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import plan_scenario, run_scenario
 from fusionlab.scenario import load_scenario
 from fusionlab.sources.synthetic.source import SyntheticArmSource

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from fusionlab import metrics
+from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
-from fusionlab.alignment import FrameAlignment, align_frames, align_heading, apply_alignment
+from fusionlab.analysis.alignment import FrameAlignment, align_frames, align_heading, apply_alignment
 from fusionlab.errors import InputDataError, ParameterError
 
 RATE = 100.0

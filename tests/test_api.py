@@ -16,7 +16,7 @@ from fusionlab.errors import (
     ScenarioError,
 )
 from fusionlab.registry import build_registry
-from fusionlab.results import ScenarioResult
+from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import plan_scenario, run_scenario
 from fusionlab.scenario import parse_scenario
 

@@ -9,7 +9,7 @@ from functools import cache
 import numpy as np
 import pytest
 
-from fusionlab import metrics
+from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
 from fusionlab.constraints.ball_joint import (
     BallJointAcc,

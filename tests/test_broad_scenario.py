@@ -8,9 +8,9 @@ import pytest
 
 from fusionlab.cli.main import main
 from fusionlab.errors import InputDataError, ParameterError, ScenarioError
-from fusionlab.metrics import MetricValue
+from fusionlab.analysis.metrics import MetricValue
 from fusionlab.registry import build_registry
-from fusionlab.results import ScenarioResult
+from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import RunOutcome, plan_scenario
 from fusionlab.scenario import parse_scenario
 from fusionlab.sources.broad_dataset import BroadDataset

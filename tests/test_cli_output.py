@@ -9,7 +9,7 @@ import pytest
 
 from fusionlab import runner
 from fusionlab.cli.main import main
-from fusionlab.results import ScenarioResult
+from fusionlab.analysis.results import ScenarioResult
 
 SCENARIO = """
 [scenario]

@@ -11,7 +11,7 @@ from itertools import pairwise
 import numpy as np
 import pytest
 
-from fusionlab import metrics
+from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
 from fusionlab.constraints.ball_joint import BallJointAcc
 from fusionlab.constraints.base import SensorJoint, carry_descendants

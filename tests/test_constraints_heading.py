@@ -27,7 +27,7 @@ from fusionlab.errors import FusionlabWarning, InputDataError, ParameterError
 from fusionlab.estimators.zhou_hu import ZhouHuKF
 from fusionlab.kinematics.upper_limb import UpperLimb
 from fusionlab.live import LivePipeline
-from fusionlab.metrics import relative_heading_error
+from fusionlab.analysis.metrics import relative_heading_error
 from fusionlab.recording import ImuData
 from fusionlab.runner import compare, estimate_sensors
 from fusionlab.scenario import parse_scenario

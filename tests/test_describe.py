@@ -116,7 +116,7 @@ def test_first_sentence_and_plain_text():
     assert first_sentence("Rate (e.g. 25 Hz). Default 0.5.") == "Rate (e.g. 25 Hz)."
     assert first_sentence("Gain 0.5 per step, see eq. 7 for it. More.") == "Gain 0.5 per step, see eq. 7 for it."
     assert plain_text("Key of :data:`fusionlab.kinematics.arm.STARTING_POSES`, ``None`` = "
-                      ":func:`~fusionlab.stats.summarize`") == (
+                      ":func:`~fusionlab.analysis.stats.summarize`") == (
         "Key of fusionlab.kinematics.arm.STARTING_POSES, None = summarize")
 
 

@@ -15,7 +15,7 @@ from fusionlab.estimators.base import Diagnostic
 from fusionlab.hookspecs import hookimpl
 from fusionlab.recording import GroundTruth, ImuData, Recording
 from fusionlab.registry import build_registry
-from fusionlab.results import FLAG, ScenarioResult
+from fusionlab.analysis.results import FLAG, ScenarioResult
 from fusionlab.runner import growth_flag, plan_scenario, run_scenario
 from fusionlab.scenario import parse_scenario
 

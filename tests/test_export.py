@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from fusionlab.errors import InputDataError, ParameterError
-from fusionlab.export import (
+from fusionlab.analysis.export import (
     Column,
     DataTable,
     Row,
@@ -22,7 +22,7 @@ from fusionlab.export import (
     to_markdown,
     write_table,
 )
-from fusionlab.stats import bootstrap_mean_ci, pairwise_wilcoxon, summarize
+from fusionlab.analysis.stats import bootstrap_mean_ci, pairwise_wilcoxon, summarize
 
 
 def small_table() -> DataTable:

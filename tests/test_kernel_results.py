@@ -16,7 +16,7 @@ import sys
 import pytest
 
 from fusionlab.estimators import kernels
-from fusionlab.results import ScenarioResult
+from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import plan_scenario, run_scenario
 from fusionlab.scenario import parse_scenario
 

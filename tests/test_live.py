@@ -16,7 +16,7 @@ from fusionlab.estimators.strapdown import Strapdown
 from fusionlab.estimators.zhou_hu import ZhouHuKF
 from fusionlab.kinematics.upper_limb import UpperLimb
 from fusionlab.live import LivePipeline, LiveSummary, limit_duration, paced
-from fusionlab.metrics import inclination_error
+from fusionlab.analysis.metrics import inclination_error
 from fusionlab.sources.synthetic.source import SyntheticArmSource
 from fusionlab.stream import SensorReading, StreamSample, StreamStatus, stream_from_recording
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from fusionlab import metrics
+from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
 from fusionlab.errors import InputDataError
 from fusionlab.kinematics.arm import STARTING_POSES, forward_kinematics

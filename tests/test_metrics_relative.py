@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from fusionlab import metrics
+from fusionlab.analysis import metrics
 from fusionlab.kinematics.arm import STARTING_POSES
 from fusionlab.kinematics.base import Pose
 from fusionlab.recording import GroundTruth

@@ -10,12 +10,12 @@ import pytest
 from scipy import stats as sps
 
 from fusionlab.errors import ParameterError
-from fusionlab.metrics import MetricValue
+from fusionlab.analysis.metrics import MetricValue
 from fusionlab.registry import build_registry
-from fusionlab.results import TABLE1_COLUMNS, ScenarioResult
+from fusionlab.analysis.results import TABLE1_COLUMNS, ScenarioResult
 from fusionlab.runner import RunOutcome, plan_scenario
 from fusionlab.scenario import parse_scenario
-from fusionlab.stats import friedman_test
+from fusionlab.analysis.stats import friedman_test
 
 from .fakes import FakePlugin
 

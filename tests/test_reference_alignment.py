@@ -7,7 +7,7 @@ import pytest
 
 from fusionlab import quaternion as quat
 from fusionlab.errors import ScenarioError
-from fusionlab.metrics import evaluate_orientations
+from fusionlab.analysis.metrics import evaluate_orientations
 from fusionlab.recording import GroundTruth
 from fusionlab.registry import build_registry
 from fusionlab.runner import align_reference

@@ -7,7 +7,7 @@ import io
 from rich.console import Console
 
 from fusionlab.cli.render import print_tables
-from fusionlab.results import Table
+from fusionlab.analysis.results import Table
 
 
 def test_wide_table_is_split_and_every_cell_printed():

@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
-import fusionlab.report as report_module
+import fusionlab.analysis.report as report_module
 from fusionlab import figures
 from fusionlab.cli.main import main
 from fusionlab.errors import ParameterError
-from fusionlab.report import build_report, file_sha256
+from fusionlab.analysis.report import build_report, file_sha256
 from fusionlab.runner import repetition_seed
 
 ARM = """

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fusionlab.results import ScenarioResult
+from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import ReferenceWarning, plan_scenario, run_scenario
 from fusionlab.scenario import load_scenario
 
@@ -60,7 +60,7 @@ def test_a_trial_without_reference_is_warned_about_and_left_out(trials):
 
 
 def test_a_partly_missing_value_shows_its_n():
-    from fusionlab.results import _cell
+    from fusionlab.analysis.results import _cell
 
     assert _cell([1.0, 2.0, float("nan")], "deg", 3) == "1.50±0.71 (n=2)"
     assert _cell([1.0, 2.0, 3.0], "deg", 3) == "2.00±1.00"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import platform
 from importlib import metadata
 
-from fusionlab.results import ScenarioResult, versions
+from fusionlab.analysis.results import ScenarioResult, versions
 from fusionlab.runner import plan_scenario
 from fusionlab.scenario import parse_scenario
 

@@ -8,7 +8,7 @@ import json
 import pytest
 
 from fusionlab.registry import build_registry
-from fusionlab.results import ScenarioResult
+from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import plan_scenario, repetition_seed, run_scenario
 from fusionlab.scenario import parse_scenario
 
@@ -80,7 +80,7 @@ def test_outputs_written(tmp_path, registry):
 def test_paired_tests_match_scipy_and_are_holm_adjusted(registry):
     from scipy.stats import wilcoxon
 
-    from fusionlab.metrics import MetricValue
+    from fusionlab.analysis.metrics import MetricValue
     from fusionlab.runner import RunOutcome
 
     sc = parse_scenario({**DOC, "estimators": [{"name": "frozen", "label": "base"},
@@ -104,7 +104,7 @@ def test_paired_tests_match_scipy_and_are_holm_adjusted(registry):
 
 
 def test_printed_paired_table_shows_holm_adjusted_p(registry):
-    from fusionlab.metrics import MetricValue
+    from fusionlab.analysis.metrics import MetricValue
     from fusionlab.runner import RunOutcome
 
     sc = parse_scenario({**DOC, "estimators": [{"name": "frozen", "label": "base"},

@@ -7,7 +7,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from fusionlab import figures, metrics
+from fusionlab import figures
+from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
 from fusionlab.errors import ParameterError
 from fusionlab.figures.scenario import (
@@ -18,11 +19,11 @@ from fusionlab.figures.scenario import (
     write_figures,
 )
 from fusionlab.registry import build_registry
-from fusionlab.results import ScenarioResult
+from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import plan_scenario, repetition_seed, run_scenario
 from fusionlab.scenario import parse_scenario
 from fusionlab.scenario.model import ComponentSpec
-from fusionlab.traces import representative_sources, trace_scenario, trace_trial
+from fusionlab.analysis.traces import representative_sources, trace_scenario, trace_trial
 
 from .fakes import FakePlugin
 

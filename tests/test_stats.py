@@ -10,7 +10,7 @@ import pytest
 from scipy import stats as sps
 
 from fusionlab.errors import InputDataError
-from fusionlab.stats import Summary, WilcoxonResult, paired_wilcoxon, summarize
+from fusionlab.analysis.stats import Summary, WilcoxonResult, paired_wilcoxon, summarize
 
 
 def test_summarize_by_hand():

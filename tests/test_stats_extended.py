@@ -11,7 +11,7 @@ import pytest
 from scipy import stats as sps
 
 from fusionlab.errors import InputDataError, ParameterError
-from fusionlab.stats import (
+from fusionlab.analysis.stats import (
     Description,
     GroupMean,
     PairwiseResult,

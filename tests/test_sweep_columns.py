@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fusionlab.figures.scenario import result_figures
-from fusionlab.results import ScenarioResult
+from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import plan_scenario, run_scenario
 from fusionlab.scenario import parse_scenario
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from fusionlab.results import ScenarioResult
+from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import plan_scenario, run_scenario
 from fusionlab.scenario import parse_scenario
-from fusionlab.stats import (
+from fusionlab.analysis.stats import (
     friedman_smallest_p,
     holm_smallest_p,
     wilcoxon_pairs_needed,

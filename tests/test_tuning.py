@@ -1,4 +1,4 @@
-"""Parameter tuning (TAGP) with held-out evaluation: fusionlab.tuning."""
+"""Parameter tuning (TAGP) with held-out evaluation: fusionlab.analysis.tuning."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from fusionlab.hookspecs import hookimpl
 from fusionlab.registry import build_registry, get_registry
 from fusionlab.scenario.model import ComponentSpec
 from fusionlab.sources.synthetic.source import SyntheticArmSource
-from fusionlab.tuning import (
+from fusionlab.analysis.tuning import (
     POOLED,
     Objective,
     PooledTrials,
@@ -50,7 +50,7 @@ def recordings():
 
 
 def independent_value(rec, name, params):
-    """Mean rms_inclination over the sensors of one run, computed without fusionlab.tuning."""
+    """Mean rms_inclination over the sensors of one run, computed without fusionlab.analysis.tuning."""
     cls = get_registry().load("estimator", name)
     q = runner.estimate_sensors(cls(**params), rec, "static")
     metrics = runner.evaluate_run(rec, q, None)
@@ -462,7 +462,7 @@ def test_parse_checks_targets_against_the_body_model_segments():
 
 
 def test_objective_averages_the_chosen_targets_and_names_missing_ones():
-    from fusionlab.metrics import MetricValue
+    from fusionlab.analysis.metrics import MetricValue
 
     ms = [
         MetricValue("upper_arm", "rms_inclination", 1.0, "deg"),

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from fusionlab_dfjimu.ball_joint import DfjimuAcc, advanced, load_dfjimu
 
-from fusionlab import metrics
+from fusionlab.analysis import metrics
 from fusionlab.constraints import SensorJoint
 from fusionlab.constraints.ball_joint import BallJointAcc
 from fusionlab.constraints.joint_center import estimate_joint_center

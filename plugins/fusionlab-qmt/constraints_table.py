@@ -9,7 +9,7 @@ import math
 import numpy as np
 from fusionlab_qmt.heading import QmtHeading
 
-from fusionlab import metrics
+from fusionlab.analysis import metrics
 from fusionlab.testing.chain_signals import chain_signal
 from fusionlab.testing.constraint_checks import offset_inputs
 

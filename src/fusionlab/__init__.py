@@ -35,7 +35,7 @@ _API = {
     "load_scenario": "fusionlab.scenario",
     "parse_scenario": "fusionlab.scenario",
     "Scenario": "fusionlab.scenario",
-    "ScenarioResult": "fusionlab.results",
+    "ScenarioResult": "fusionlab.analysis.results",
     "get_registry": "fusionlab.registry",
     "parameter_docs": "fusionlab.scenario.schema",
     "FusionlabError": "fusionlab.errors",

@@ -40,7 +40,7 @@ from . import quaternion as quat
 from .constraints.metrics import constraint_metrics
 from .constraints.stage import constrain_sensors, sensor_segments
 from .errors import FusionlabError, InputDataError
-from .metrics import METRICS, MetricValue, evaluate_arm, evaluate_orientations, inclination_error
+from .analysis.metrics import METRICS, MetricValue, evaluate_arm, evaluate_orientations, inclination_error
 from .recording import GroundTruth, Recording
 from .registry import Registry, get_registry
 from .scenario.data import check_data_paths
@@ -49,7 +49,7 @@ from .sources.base import FailedTrial
 
 if TYPE_CHECKING:
     from .executors import Executor, Ready, Task
-    from .results import ScenarioResult
+    from .analysis.results import ScenarioResult
     from .optical.calibration import ReferenceCalibration
 
 FloatArray = NDArray[np.float64]
@@ -205,7 +205,7 @@ def diagnostic_metrics(recording: Recording, reported: Mapping[str, SensorDiagno
                        body_model: object | None) -> tuple[list[MetricValue], list[str]]:
     """The estimator's diagnostics as metrics, and its divergence reasons as flags.
 
-    Diagnostics whose name is a metric of :data:`fusionlab.metrics.METRICS` are left
+    Diagnostics whose name is a metric of :data:`fusionlab.analysis.metrics.METRICS` are left
     out (a diagnostic must not pass for an error against the truth).
     """
     values, flags = [], []
@@ -267,13 +267,13 @@ def align_reference(truth: GroundTruth, sensor_q: Mapping[str, FloatArray], mode
     """The truth with each sensor's reference aligned to its estimate, and what was found.
 
     ``mode`` is a :data:`~fusionlab.scenario.model.REFERENCE_ALIGNMENTS` value: the
-    constant rotations of :func:`fusionlab.alignment.align_frames` are fitted by
+    constant rotations of :func:`fusionlab.analysis.alignment.align_frames` are fitted by
     least squares over the scored samples (from ``first`` on, within
     ``truth.valid``) and applied to the whole reference. Reported per sensor:
     ``alignment_world`` and ``alignment_sensor`` (rotation angles, deg) and
     ``alignment_residual`` (RMS angle left after the fit, deg).
     """
-    from .alignment import align_frames
+    from .analysis.alignment import align_frames
 
     world = {"heading": "heading", "heading+sensor": "heading", "world": "full",
              "world+sensor": "full"}[mode]
@@ -737,7 +737,7 @@ def compare(scenario: Any, /, *, registry: Registry | None = None,
     Returns
     -------
     ScenarioResult
-        Every run's outcome (:class:`fusionlab.results.ScenarioResult`), with ``tables()``, ``rows()``, ``to_pandas()`` and
+        Every run's outcome (:class:`fusionlab.analysis.results.ScenarioResult`), with ``tables()``, ``rows()``, ``to_pandas()`` and
         ``write(DIR)``; a short ``repr`` and an HTML one for notebooks.
 
     Warns
@@ -754,7 +754,7 @@ def compare(scenario: Any, /, *, registry: Registry | None = None,
 
     from .errors import FusionlabWarning
     from .executors import parse_executor
-    from .results import ScenarioResult
+    from .analysis.results import ScenarioResult
 
     reg = registry or get_registry()
     loaded = _scenario_with_overrides(scenario, overrides, reg)
@@ -765,7 +765,7 @@ def compare(scenario: Any, /, *, registry: Registry | None = None,
         outcomes = progress(outcomes, plan.total)
     result = ScenarioResult(loaded, plan, list(outcomes))
     if loaded.tuning is not None:
-        from .tuning import tune_scenario
+        from .analysis.tuning import tune_scenario
 
         result.tuning = tune_scenario(loaded, plan, registry=reg)
     everywhere = result.failed_everywhere()

@@ -11,7 +11,7 @@ import pytest
 from fusionlab_imufusion import filter as fmod
 from fusionlab_imufusion.filter import ImuFusion
 
-from fusionlab import metrics
+from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
 from fusionlab.data import broad_sample_trials
 from fusionlab.errors import InputDataError, ParameterError, PluginError

@@ -12,7 +12,7 @@ import qmt
 from fusionlab_qmt.heading import QmtHeading, aligning_rotation, olsson_axes
 from scipy.spatial.transform import Rotation
 
-from fusionlab import metrics
+from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
 from fusionlab.constraints import SensorJoint
 from fusionlab.errors import InputDataError, MissingDependencyError, ParameterError

@@ -10,7 +10,7 @@ import pytest
 import vqf
 from fusionlab_vqf.filters import VQF_PARAMS, Vqf, VqfBasic, VqfOffline, heading_alignment
 
-from fusionlab import metrics
+from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
 from fusionlab.data import broad_sample_trials
 from fusionlab.errors import InputDataError, ParameterError

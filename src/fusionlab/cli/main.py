@@ -522,7 +522,7 @@ def _describe_executor(args: argparse.Namespace, executor) -> str | None:  # noq
 
 
 def _compare(args: argparse.Namespace, console: Console, err: Console) -> int:
-    from ..results import ScenarioResult
+    from ..analysis.results import ScenarioResult
     from ..runner import plan_scenario, run_scenario
     from .render import print_tables, progress
 
@@ -638,7 +638,7 @@ def _report(args: argparse.Namespace, console: Console, err: Console, **run_opti
 
     from rich.markup import escape
 
-    from ..report import build_report
+    from ..analysis.report import build_report
     from .render import progress, progress_callback
 
     def show(outcomes, total, name):  # noqa: ANN001, ANN202
@@ -696,7 +696,7 @@ def _report(args: argparse.Namespace, console: Console, err: Console, **run_opti
 
 def _tune(scenario, plan, err: Console, *, quiet: bool) -> dict:  # noqa: ANN001
     """Run the scenario's [tuning] on each source's trials (or on all of them pooled)."""
-    from ..tuning import tune_scenario
+    from ..analysis.tuning import tune_scenario
     from .render import progress_callback
 
     return tune_scenario(scenario, plan,

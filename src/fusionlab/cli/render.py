@@ -22,7 +22,7 @@ from rich.table import Table as RichTable
 
 from ..errors import FusionlabError
 from ..registry import Component, Registry
-from ..results import Table
+from ..analysis.results import Table
 
 T = TypeVar("T")
 

@@ -94,7 +94,7 @@ in its sensor's frame. The error state (multiplicative for the rotation) is
 5. *Output* at ``k = j + D``: ``R̂_r`` predicted from ``j`` to ``k`` with the gyroscopes
    ``j + 1 … k`` (no covariance, state unchanged), the target ``q_t = q_a ⊗ q̂_r`` of the
    child, and its heading offset ``δ = 2 atan2(e_z, e_w)`` of ``e = q_t ⊗ q_b^*`` (the
-   turn about the world vertical, as :func:`fusionlab.metrics.signed_heading_error`);
+   turn about the world vertical, as :func:`fusionlab.analysis.metrics.signed_heading_error`);
    ``q_b ← q_t`` (``relative_inclination``) or ``q_b ← Rz(δ) ⊗ q_b``; ``δ`` is the series
    ``heading_offset`` either way. While the relative heading is unobservable (its 1σ
    above ``max_heading_std_deg``: the still start, a trunk that does not move) its

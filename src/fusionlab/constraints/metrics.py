@@ -21,7 +21,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from ..kinematics.joints import Joint
-from ..metrics import MetricValue
+from ..analysis.metrics import MetricValue
 from ..recording import Recording
 from .base import ConstraintResult
 

@@ -2,7 +2,7 @@
 
 Every figure function takes plain fusionlab data (time stamps, quaternions,
 :class:`fusionlab.kinematics.Pose`, :class:`fusionlab.recording.GroundTruth`, the
-tidy rows of :meth:`fusionlab.results.ScenarioResult.rows`) and returns a
+tidy rows of :meth:`fusionlab.analysis.results.ScenarioResult.rows`) and returns a
 :class:`FigureData`: the matplotlib :class:`~matplotlib.figure.Figure` and, as named
 read-only numpy arrays, exactly the numbers that were drawn. Tests assert on those
 arrays rather than on pixels; :meth:`FigureData.save` writes a PNG.
@@ -225,7 +225,7 @@ def paper_style() -> Any:
 def mean_ci(values: NDArray[np.float64]) -> tuple[float, float]:
     """The 95 % bootstrap CI of the mean drawn as error bars (BCa, 9999 resamples, seed 0:
     the interval of the ``summary_<source>_ci`` tables); NaN bounds with fewer than 3 values."""
-    from ..stats import bootstrap_mean_ci
+    from ..analysis.stats import bootstrap_mean_ci
 
     ci = bootstrap_mean_ci(values)
     return ci.low, ci.high

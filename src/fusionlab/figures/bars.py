@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputDataError
-from ..metrics import METRICS
+from ..analysis.metrics import METRICS
 from . import (COLUMN_WIDTH, PAPER_STYLE, FigureData, Margins, color_for, legend_below, legend_height, mean_ci,
                new_figure, paper_style, suptitle_top, text_height)
 
@@ -66,7 +66,7 @@ def error_bars(
     one bar per group (an estimator, or a condition such as a source label). The
     mean is taken over the matching rows with a finite value (the repetitions /
     trials); the error bar is the 95 % BCa bootstrap confidence interval of that
-    mean (:func:`fusionlab.stats.bootstrap_mean_ci`, 9999 resamples, seed 0 — the
+    mean (:func:`fusionlab.analysis.stats.bootstrap_mean_ci`, 9999 resamples, seed 0 — the
     interval of the ``summary_<source>_ci`` tables), which never crosses below zero
     for errors that cannot; with fewer than 3 values no error bar is drawn. The
     panels are stacked at a journal column's width (``width``, 3.5 in) in 7 pt type,
@@ -77,7 +77,7 @@ def error_bars(
     rows:
         Tidy rows (mappings with at least ``target``, ``metric``, ``value``, and the
         ``group_by`` key; ``unit`` is used when present), or a
-        :class:`fusionlab.results.ScenarioResult` (its :meth:`rows`).
+        :class:`fusionlab.analysis.results.ScenarioResult` (its :meth:`rows`).
     metric_groups:
         panel title -> metric names drawn in it, e.g.
         ``{"RMS position error": ["rms_position_x", "rms_position_y",

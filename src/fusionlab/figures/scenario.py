@@ -2,7 +2,7 @@
 
 Nothing here knows a scenario by name: what is drawn follows from the data.
 
-From the traces (:mod:`fusionlab.traces`, one re-run trial per source):
+From the traces (:mod:`fusionlab.analysis.traces`, one re-run trial per source):
 
 * Fig. 3 — :func:`~fusionlab.figures.orientation_over_time` per segment (with a
   body model: Euler angles from the segment's starting-pose orientation) or per
@@ -37,9 +37,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .. import metrics
+from ..analysis import metrics
 from .. import quaternion as quat
-from ..metrics import JOINT_TARGETS
+from ..analysis.metrics import JOINT_TARGETS
 from . import DEFAULT_DPI, FigureData
 from .bars import error_bars
 from .histograms import error_histograms
@@ -52,7 +52,7 @@ if TYPE_CHECKING:
     from ..registry import Registry
     from ..runner import Plan
     from ..scenario.model import Scenario
-    from ..traces import EstimatorTrace, Trace
+    from ..analysis.traces import EstimatorTrace, Trace
 
 #: Families of error-bar figures: file-stem tag -> (panel title -> metrics). A panel
 #: is drawn when the rows have any of its metrics; a family when it has a panel.
@@ -353,7 +353,7 @@ class _Sweeps:
 
 def _sweeps(scenario: Scenario, rows: Sequence[Mapping[str, Any]]) -> _Sweeps | None:
     """The scenario's sweeps for :func:`_sweep_figures`, or ``None`` if it has none to draw."""
-    from ..results import sweep_columns
+    from ..analysis.results import sweep_columns
 
     columns = sweep_columns(scenario)
     if not columns or not _swept_metrics({r["metric"] for r in rows}):
@@ -450,7 +450,7 @@ def result_figure_jobs(scenario: Scenario, result: Any) -> list[FigureJob]:
 def result_figures(scenario: Scenario, result: Any) -> list[ScenarioFigure]:
     """The figures built from the result rows: error bars per source, ΔD/D against sweeps.
 
-    ``result`` is a :class:`fusionlab.results.ScenarioResult` or its tidy rows.
+    ``result`` is a :class:`fusionlab.analysis.results.ScenarioResult` or its tidy rows.
     """
     return [f for job in result_figure_jobs(scenario, result) for f in job()]
 
@@ -463,10 +463,10 @@ def scenario_figures(scenario: Scenario, result: Any, traces: Iterable[Trace] = 
     scenario:
         The scenario that was run.
     result:
-        Its :class:`fusionlab.results.ScenarioResult` (or tidy rows).
+        Its :class:`fusionlab.analysis.results.ScenarioResult` (or tidy rows).
     traces:
-        :class:`fusionlab.traces.Trace` objects of that scenario (e.g.
-        :func:`fusionlab.traces.trace_scenario`); none for row figures only.
+        :class:`fusionlab.analysis.traces.Trace` objects of that scenario (e.g.
+        :func:`fusionlab.analysis.traces.trace_scenario`); none for row figures only.
     """
     out: list[ScenarioFigure] = []
     for trace in traces:
@@ -523,7 +523,7 @@ def _draw(job: FigureJob, directory: Path, dpi: float) -> list[tuple[str, str, s
 def render_scenario_figures(scenario: Scenario, result: Any, directory: str | Path, *,
                             registry: Registry | None = None, plan: Plan | None = None,
                             dpi: float = DEFAULT_DPI, executor: Executor | None = None) -> list[FigureFile]:
-    """Trace the scenario (one trial per source, :func:`fusionlab.traces.trace_trial`),
+    """Trace the scenario (one trial per source, :func:`fusionlab.analysis.traces.trace_trial`),
     choose its figures (:func:`scenario_figures`), save them as ``directory/<stem>.png``.
 
     With an ``executor`` whose workers are other processes (a process pool, Dask),
@@ -533,7 +533,7 @@ def render_scenario_figures(scenario: Scenario, result: Any, directory: str | Pa
     serial executor, they are drawn here one after the other. Returns the figures
     in :func:`scenario_figures`'s order.
     """
-    from ..traces import representative_sources, trace_trial
+    from ..analysis.traces import representative_sources, trace_trial
 
     d = Path(directory)
     plan = plan if plan is not None else getattr(result, "plan", None)

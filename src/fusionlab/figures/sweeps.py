@@ -41,7 +41,7 @@ def metric_against_parameter(
     ----------
     rows:
         Tidy rows (``target``, ``metric``, ``value``, ``unit``, the ``x_key`` and
-        ``group_by`` keys), or a :class:`fusionlab.results.ScenarioResult`.
+        ``group_by`` keys), or a :class:`fusionlab.analysis.results.ScenarioResult`.
     metric:
         The metric drawn (e.g. ``"relative_displacement"``, unit ``%``).
     x:

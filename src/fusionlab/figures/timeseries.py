@@ -7,7 +7,7 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .. import metrics
+from ..analysis import metrics
 from .. import quaternion as quat
 from ..errors import InputDataError
 from . import (TRUTH_COLOR, FigureData, Margins, color_for, legend_below, legend_height, new_figure,
@@ -44,7 +44,7 @@ def orientation_over_time(
     """ZYX Euler angles over time, truth against each estimator (the paper's Fig. 3).
 
     The angles are those of the rotation from ``reference`` to each orientation, in
-    world axes (``q ⊗ conj(reference)``, :func:`fusionlab.metrics.euler_angles`,
+    world axes (``q ⊗ conj(reference)``, :func:`fusionlab.analysis.metrics.euler_angles`,
     unwrapped along time) — the same angles the Euler-angle metrics compare. One
     panel per axis (about x, y, z), degrees against seconds.
 

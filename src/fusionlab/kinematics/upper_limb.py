@@ -315,7 +315,7 @@ class UpperLimb(BodyModel):
         calibration samples.
 
         The reference the Euler-angle metrics are taken from
-        (:func:`fusionlab.metrics.evaluate_arm`).
+        (:func:`fusionlab.analysis.metrics.evaluate_arm`).
         """
         measured = getattr(self, "_measured_pose", None)
         if measured is not None:

@@ -7,7 +7,7 @@ orientation in the lab frame (z up). Two constant rotations per sensor relate
 them, ``q_est(t) ≈ W ⊗ q_seg(t) ⊗ M``: ``W`` about the vertical (both frames share
 it: gravity for the filter, the z-up lab for the markers) and the mount ``M``
 (sensor → segment). Both are fitted by least squares
-(:func:`fusionlab.alignment.align_frames`, ``world="heading"``) on a set of
+(:func:`fusionlab.analysis.alignment.align_frames`, ``world="heading"``) on a set of
 samples, and kept fixed for the whole trial:
 
 * ``"reference-window"`` — only the trial's declared calibration window
@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import quaternion as quat
-from ..alignment import FrameAlignment, align_frames
+from ..analysis.alignment import FrameAlignment, align_frames
 from ..errors import InputDataError
 from ..recording import Recording
 from ..scenario.model import SEGMENT_CALIBRATIONS
@@ -71,7 +71,7 @@ class ReferenceCalibration:
     by_segment:
         segment -> the same, keyed by the sensor's segment.
     fits:
-        sensor -> the :class:`~fusionlab.alignment.FrameAlignment`.
+        sensor -> the :class:`~fusionlab.analysis.alignment.FrameAlignment`.
     seconds:
         Length of the fit samples' span, s.
     """

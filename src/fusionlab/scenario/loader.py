@@ -191,7 +191,7 @@ def parse_scenario(data: Mapping[str, Any], *, file: str = "<scenario>",
 
     tuning = None
     if "tuning" in data:
-        from ..tuning import parse_tuning
+        from ..analysis.tuning import parse_tuning
 
         table = ctx.get(data, "tuning", "", dict, "a table [tuning]")
         tuning = parse_tuning(table, estimators=tuple(plain), has_body_model=body_model is not None,
@@ -245,7 +245,7 @@ def with_data(scenario: Scenario, data: str | Path | Sequence[str | Path], *,
 
 
 def _known_metrics() -> list[str]:
-    from ..metrics import METRICS
+    from ..analysis.metrics import METRICS
 
     return sorted(METRICS)
 

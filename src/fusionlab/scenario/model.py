@@ -146,7 +146,7 @@ class Scenario:
     sweeps:
         The sweeps as written (already applied to the lists above).
     tuning:
-        The ``[tuning]`` table as a :class:`fusionlab.tuning.TuningSpec`, or ``None``.
+        The ``[tuning]`` table as a :class:`fusionlab.analysis.tuning.TuningSpec`, or ``None``.
     raw:
         The TOML document as read, for the results' provenance.
     """

@@ -43,7 +43,7 @@ import numpy as np
 
 from .. import quaternion as quat
 from ..constraints.base import Constraint, ConstraintResult, SensorJoint
-from ..metrics import relative_heading_error
+from ..analysis.metrics import relative_heading_error
 from ..recording import ImuData
 from ..stream import SensorReading
 from .chain_signals import SIGNAL_TYPES, ChainSignal, chain_signal

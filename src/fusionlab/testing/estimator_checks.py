@@ -46,7 +46,7 @@ import numpy as np
 
 from .. import quaternion as quat
 from ..estimators.base import Estimator
-from ..metrics import inclination_error, total_angle_error
+from ..analysis.metrics import inclination_error, total_angle_error
 from . import signals as sig
 
 EstimatorFactory = Callable[[], Estimator]

@@ -27,11 +27,11 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from .errors import FusionlabError, MissingDependencyError
+from ..errors import FusionlabError, MissingDependencyError
 from .metrics import METRICS
-from .registry import Registry, get_registry
-from .runner import Plan, RunOutcome
-from .scenario.model import ComponentSpec, Scenario, SweepSpec
+from ..registry import Registry, get_registry
+from ..runner import Plan, RunOutcome
+from ..scenario.model import ComponentSpec, Scenario, SweepSpec
 from .stats import (
     friedman_smallest_p,
     friedman_test,
@@ -103,7 +103,7 @@ class ScenarioResult:
     scenario: Scenario
     plan: Plan
     outcomes: list[RunOutcome] = field(default_factory=list)
-    #: source label (or :data:`fusionlab.tuning.POOLED`) -> :class:`fusionlab.tuning.TuningResult`,
+    #: source label (or :data:`fusionlab.analysis.tuning.POOLED`) -> :class:`fusionlab.analysis.tuning.TuningResult`,
     #: when the scenario tunes
     tuning: dict[str, Any] = field(default_factory=dict)
 
@@ -462,7 +462,7 @@ class ScenarioResult:
         Holm–Bonferroni adjusted within the row (over that estimator's comparisons
         against the baseline source for that target and metric). ``kind =
         "friedman"`` entries (three or more sources): a Friedman test across all
-        sources on the repetitions every source has (:func:`fusionlab.stats.friedman_test`).
+        sources on the repetitions every source has (:func:`fusionlab.analysis.stats.friedman_test`).
         """
         values = self._values()
         base = self.scenario.baseline_source
@@ -865,7 +865,7 @@ def _tuning_json(result: Any) -> dict[str, Any]:
 def _kernel_status() -> str:
     """Whether this process uses the compiled kernels, and why not (the runs' own
     choice is each estimator's ``backend``)."""
-    from .estimators import kernels
+    from ..estimators import kernels
 
     return kernels.status()
 
@@ -955,7 +955,7 @@ def _unscored_trials(runs: Sequence[RunOutcome], metrics: set[str]) -> list[str]
 
 
 def _pairwise_blocks(tests: Sequence[dict[str, Any]], compared: str) -> dict[str, list[Any]]:
-    """Paired-test entries as :class:`~fusionlab.stats.PairwiseResult` blocks per metric row;
+    """Paired-test entries as :class:`~fusionlab.analysis.stats.PairwiseResult` blocks per metric row;
     ``compared`` names the entry field holding side ``a`` (``"estimator"`` or ``"source"``)."""
     from .stats import PairwiseResult
 

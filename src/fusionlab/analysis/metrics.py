@@ -34,12 +34,12 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import quaternion as quat
-from .errors import InputDataError
+from .. import quaternion as quat
+from ..errors import InputDataError
 
 if TYPE_CHECKING:
-    from .kinematics.base import Pose
-    from .recording import GroundTruth
+    from ..kinematics.base import Pose
+    from ..recording import GroundTruth
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -424,7 +424,7 @@ def wilcoxon_per_axis(
 ) -> FloatArray:
     """Two-sided Wilcoxon signed-rank p of estimate vs truth along each axis, (3,).
 
-    The test is :func:`fusionlab.stats.paired_wilcoxon` on the masked samples of one
+    The test is :func:`fusionlab.analysis.stats.paired_wilcoxon` on the masked samples of one
     coordinate (p = 1 when every difference is zero, NaN over no samples). A
     difference of at most ``atol`` (metres) counts as zero, as the test discards
     zeros: rounding residues of an exact estimate (1e-16 m) share a sign often

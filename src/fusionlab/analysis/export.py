@@ -24,7 +24,7 @@ escaped, ``±`` as ``$\\pm$``, ``°`` as ``$^\\circ$``, ``Δ`` as ``$\\Delta$``,
 :func:`to_csv` (plain numbers at full precision, one field per number, for
 re-analysis; title and notes are not part of the CSV). Builders:
 :func:`results_table` (estimators × metrics from per-trial values) and
-:func:`pairwise_table` (from :func:`fusionlab.stats.pairwise_wilcoxon`).
+:func:`pairwise_table` (from :func:`fusionlab.analysis.stats.pairwise_wilcoxon`).
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import InputDataError, ParameterError
+from ..errors import InputDataError, ParameterError
 from .stats import (
     BootstrapMethod,
     PairwiseResult,
@@ -406,7 +406,7 @@ def results_table(
     statistic:
         ``"mean_sd"`` (default, mean ± sample SD), ``"median_iqr"`` (median [Q1,
         Q3]) or ``"mean_ci"`` (mean [bootstrap CI],
-        :func:`fusionlab.stats.bootstrap_mean_ci` with ``confidence``,
+        :func:`fusionlab.analysis.stats.bootstrap_mean_ci` with ``confidence``,
         ``n_resamples``, ``ci_method`` and ``rng``; each cell seeded with ``rng``
         when it is an int).
     units:
@@ -490,7 +490,7 @@ def pairwise_table(
     decimals: int = 2,
     notes: Sequence[str] = (),
 ) -> DataTable:
-    """The paired tests of :func:`fusionlab.stats.pairwise_wilcoxon` as a table.
+    """The paired tests of :func:`fusionlab.analysis.stats.pairwise_wilcoxon` as a table.
 
     Parameters
     ----------

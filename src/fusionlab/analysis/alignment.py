@@ -88,9 +88,9 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import quaternion as quat
-from .errors import InputDataError, ParameterError
-from .validation import check_positive
+from .. import quaternion as quat
+from ..errors import InputDataError, ParameterError
+from ..validation import check_positive
 
 __all__ = ["FrameAlignment", "align_frames", "align_heading", "apply_alignment"]
 

@@ -37,8 +37,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import InputDataError, ParameterError
-from .validation import check_number
+from ..errors import InputDataError, ParameterError
+from ..validation import check_number
 
 
 @dataclass(frozen=True)
@@ -729,7 +729,7 @@ class TrialGroup:
 
 def _read_trials_json(path: str | os.PathLike[str] | None) -> tuple[dict, str]:
     if path is None:
-        from .data import broad_sample_dir
+        from ..data import broad_sample_dir
 
         file = broad_sample_dir() / "trials.json"
     else:

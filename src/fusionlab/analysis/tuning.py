@@ -41,7 +41,7 @@ finite score, :class:`TuningError` is raised.
 TOML form (parsed by :func:`parse_tuning`, key paths in every message)::
 
     [tuning]
-    metric = "rms_inclination"          # a fusionlab.metrics.METRICS name
+    metric = "rms_inclination"          # a fusionlab.analysis.metrics.METRICS name
     targets = ["upper_arm"]             # optional; default: every target reporting it
     validation = "k-fold"               # or "leave-one-out" (default)
     folds = 3                           # k-fold only
@@ -78,13 +78,13 @@ from typing import Any, Literal
 
 import numpy as np
 
-from . import runner
-from .errors import FusionlabError, InputDataError, ParameterError, ScenarioError
+from .. import runner
+from ..errors import FusionlabError, InputDataError, ParameterError, ScenarioError
 from .metrics import JOINT_TARGETS, METRICS, SEGMENT_TARGETS, MetricValue
-from .recording import Recording
-from .registry import Registry, get_registry
-from .scenario import params as P
-from .scenario.model import INITIAL_ORIENTATIONS, ComponentSpec
+from ..recording import Recording
+from ..registry import Registry, get_registry
+from ..scenario import params as P
+from ..scenario.model import INITIAL_ORIENTATIONS, ComponentSpec
 
 __all__ = [
     "POOLED",
@@ -136,7 +136,7 @@ class Objective:
     Attributes
     ----------
     metric:
-        A :data:`fusionlab.metrics.METRICS` name (``"rms_inclination"``, deg).
+        A :data:`fusionlab.analysis.metrics.METRICS` name (``"rms_inclination"``, deg).
     targets:
         Targets whose values are averaged into a trial's value: sensor names
         (orientation-only runs) or segments/joints (with a body model). Empty: every
@@ -457,10 +457,10 @@ def scenario_trial_sets(
 
 def _read_by_suffix(path: Path) -> Recording:
     if path.suffix.lower() in (".hdf5", ".h5"):
-        from .sources.broad import load_broad_trial
+        from ..sources.broad import load_broad_trial
 
         return load_broad_trial(path)
-    from .recording_io import load_recording
+    from ..recording_io import load_recording
 
     return load_recording(path)
 

@@ -36,14 +36,14 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import quote
 
-from . import __version__
-from .errors import FusionlabError, ParameterError, ScenarioError
-from .executors import Executor
-from .registry import Registry, get_registry
+from .. import __version__
+from ..errors import FusionlabError, ParameterError, ScenarioError
+from ..executors import Executor
+from ..registry import Registry, get_registry
 from .results import ScenarioResult, Table, to_markdown, versions
-from .runner import RunOutcome, describe_error, plan_scenario, run_scenario
-from .scenario import load_scenario
-from .scenario.model import Scenario
+from ..runner import RunOutcome, describe_error, plan_scenario, run_scenario
+from ..scenario import load_scenario
+from ..scenario.model import Scenario
 
 #: Name of the report file inside the output directory.
 REPORT_FILE = "report.md"
@@ -167,7 +167,7 @@ class StoredResult:
     """What a scenario run left in its folder, read back: enough to report it again.
 
     ``rows()`` returns the tidy rows of ``results.json`` as
-    :meth:`fusionlab.results.ScenarioResult.rows` did, ``tables()`` the summary tables,
+    :meth:`fusionlab.analysis.results.ScenarioResult.rows` did, ``tables()`` the summary tables,
     so the figure selection and the report work on a stored result as on a fresh one.
     """
 
@@ -269,7 +269,7 @@ def run_and_store(scenario: Scenario, directory: str | Path, *, sha256: str = ""
     written: list[FigureEntry] = []
     figures_error = None
     if figures:
-        from .figures.scenario import render_scenario_figures
+        from ..figures.scenario import render_scenario_figures
 
         try:
             # the runs' executor, if it is a started one, also draws the figures

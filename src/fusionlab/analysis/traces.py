@@ -22,14 +22,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .constraints.metrics import constraint_metrics
-from .constraints.stage import constrain_sensors
-from .errors import FusionlabError, InputDataError, ParameterError
-from .kinematics.base import Pose
+from ..constraints.metrics import constraint_metrics
+from ..constraints.stage import constrain_sensors
+from ..errors import FusionlabError, InputDataError, ParameterError
+from ..kinematics.base import Pose
 from .metrics import MetricValue, evaluate_orientations
-from .recording import GroundTruth, Recording
-from .registry import Registry, get_registry
-from .runner import (
+from ..recording import GroundTruth, Recording
+from ..registry import Registry, get_registry
+from ..runner import (
     Plan,
     SensorDiagnostics,
     align_reference,
@@ -41,7 +41,7 @@ from .runner import (
     score_arm,
     solve_pose,
 )
-from .scenario.model import ComponentSpec, Scenario
+from ..scenario.model import ComponentSpec, Scenario
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
