@@ -9,7 +9,12 @@ import pytest
 
 from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
-from fusionlab.analysis.alignment import FrameAlignment, align_frames, align_heading, apply_alignment
+from fusionlab.analysis.alignment import (
+    FrameAlignment,
+    align_frames,
+    align_heading,
+    apply_alignment,
+)
 from fusionlab.errors import InputDataError, ParameterError
 
 RATE = 100.0

@@ -50,7 +50,8 @@ def recordings():
 
 
 def independent_value(rec, name, params):
-    """Mean rms_inclination over the sensors of one run, computed without fusionlab.analysis.tuning."""
+    """Mean rms_inclination over the sensors of one run, computed without
+    fusionlab.analysis.tuning."""
     cls = get_registry().load("estimator", name)
     q = runner.estimate_sensors(cls(**params), rec, "static")
     metrics = runner.evaluate_run(rec, q, None)

@@ -37,10 +37,16 @@ from numpy.typing import NDArray
 
 from . import calibration
 from . import quaternion as quat
+from .analysis.metrics import (
+    METRICS,
+    MetricValue,
+    evaluate_arm,
+    evaluate_orientations,
+    inclination_error,
+)
 from .constraints.metrics import constraint_metrics
 from .constraints.stage import constrain_sensors, sensor_segments
 from .errors import FusionlabError, InputDataError
-from .analysis.metrics import METRICS, MetricValue, evaluate_arm, evaluate_orientations, inclination_error
 from .recording import GroundTruth, Recording
 from .registry import Registry, get_registry
 from .scenario.data import check_data_paths
@@ -737,7 +743,8 @@ def compare(scenario: Any, /, *, registry: Registry | None = None,
     Returns
     -------
     ScenarioResult
-        Every run's outcome (:class:`fusionlab.analysis.results.ScenarioResult`), with ``tables()``, ``rows()``, ``to_pandas()`` and
+        Every run's outcome (:class:`fusionlab.analysis.results.ScenarioResult`), with
+        ``tables()``, ``rows()``, ``to_pandas()`` and
         ``write(DIR)``; a short ``repr`` and an HTML one for notebooks.
 
     Warns

@@ -103,7 +103,8 @@ class ScenarioResult:
     scenario: Scenario
     plan: Plan
     outcomes: list[RunOutcome] = field(default_factory=list)
-    #: source label (or :data:`fusionlab.analysis.tuning.POOLED`) -> :class:`fusionlab.analysis.tuning.TuningResult`,
+    #: source label (or :data:`fusionlab.analysis.tuning.POOLED`) ->
+    #: :class:`fusionlab.analysis.tuning.TuningResult`,
     #: when the scenario tunes
     tuning: dict[str, Any] = field(default_factory=dict)
 
@@ -462,7 +463,8 @@ class ScenarioResult:
         Holm–Bonferroni adjusted within the row (over that estimator's comparisons
         against the baseline source for that target and metric). ``kind =
         "friedman"`` entries (three or more sources): a Friedman test across all
-        sources on the repetitions every source has (:func:`fusionlab.analysis.stats.friedman_test`).
+        sources on the repetitions every source has
+        (:func:`fusionlab.analysis.stats.friedman_test`).
         """
         values = self._values()
         base = self.scenario.baseline_source
@@ -955,8 +957,9 @@ def _unscored_trials(runs: Sequence[RunOutcome], metrics: set[str]) -> list[str]
 
 
 def _pairwise_blocks(tests: Sequence[dict[str, Any]], compared: str) -> dict[str, list[Any]]:
-    """Paired-test entries as :class:`~fusionlab.analysis.stats.PairwiseResult` blocks per metric row;
-    ``compared`` names the entry field holding side ``a`` (``"estimator"`` or ``"source"``)."""
+    """Paired-test entries as :class:`~fusionlab.analysis.stats.PairwiseResult` blocks per
+    metric row; ``compared`` names the entry field holding side ``a`` (``"estimator"`` or
+    ``"source"``)."""
     from .stats import PairwiseResult
 
     by_metric: dict[str, list[PairwiseResult]] = defaultdict(list)

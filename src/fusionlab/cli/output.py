@@ -42,7 +42,8 @@ def prepare_output_dir(path: Path, *, option: str = "--out") -> Path:
 
 
 def save_results(result: Any, out: Path) -> tuple[Path, list[Path], str | None]:
-    """Write ``result`` (a :class:`fusionlab.analysis.results.ScenarioResult`) into ``out``, or elsewhere.
+    """Write ``result`` (a :class:`fusionlab.analysis.results.ScenarioResult`) into ``out``, or
+    elsewhere.
 
     Returns ``(directory, paths, problem)``: where the files went, the files, and
     ``None`` — or, when ``out`` could not be written, why, with ``directory`` the

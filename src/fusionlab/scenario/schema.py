@@ -171,7 +171,8 @@ def first_sentence(text: str) -> str:
 
 def plain_text(text: str) -> str:
     """Docstring markup removed for a terminal: double backquotes dropped, a role such
-    as ``:func:`~fusionlab.analysis.stats.summarize``` reduced to its target (the last part with ``~``)."""
+    as ``:func:`~fusionlab.analysis.stats.summarize``` reduced to its target (the last part
+    with ``~``)."""
     text = _ROLE.sub(lambda m: m.group(2).rsplit(".", 1)[-1] if m.group(1) else m.group(2), text)
     return text.replace("``", "")
 
