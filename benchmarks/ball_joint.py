@@ -46,8 +46,8 @@ import math
 
 import numpy as np
 
-from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
+from fusionlab.analysis import metrics
 from fusionlab.constraints import SensorJoint
 from fusionlab.constraints.ball_joint import BallJointAcc
 from fusionlab.constraints.joint_center import estimate_joint_center, segment_length

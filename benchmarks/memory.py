@@ -85,8 +85,8 @@ def _child_compare(argv: list[str]) -> None:
 
 
 def _child_load(path: str) -> None:
-    import fusionlab.cli.main
     import fusionlab.analysis.results
+    import fusionlab.cli.main
     import fusionlab.runner  # noqa: F401
     from fusionlab.sources.replay import ReplaySource
 

@@ -47,11 +47,11 @@ def main() -> int:
     parser.add_argument("--out", help="output folder (default: a temporary one, removed)")
     args = parser.parse_args()
 
-    import fusionlab.figures.scenario as figures
     import fusionlab.analysis.report as report
     import fusionlab.analysis.traces as traces
-    from fusionlab.cli.main import main as fusionlab_main
+    import fusionlab.figures.scenario as figures
     from fusionlab.analysis.results import ScenarioResult
+    from fusionlab.cli.main import main as fusionlab_main
 
     cpu: dict[str, dict[str, float]] = collections.defaultdict(lambda: collections.defaultdict(float))
     current = ["?"]

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from fusionlab import quaternion as quat
+from fusionlab.analysis.metrics import METRICS
+from fusionlab.analysis.results import ScenarioResult
 from fusionlab.cli.main import main
 from fusionlab.estimators.strapdown import Strapdown
-from fusionlab.analysis.metrics import METRICS
 from fusionlab.registry import get_registry
-from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import plan_scenario, run_scenario
 from fusionlab.scenario import load_scenario
 from fusionlab.sources.synthetic.source import SyntheticArmSource

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
+from fusionlab.analysis import metrics
 from fusionlab.analysis.alignment import (
     FrameAlignment,
     align_frames,

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from fusionlab import quaternion as quat
+from fusionlab.analysis.metrics import wrap_angle
 from fusionlab.errors import InputDataError, ParameterError, ScenarioError
 from fusionlab.estimators.angle_noise import AngleNoise, perturb_euler_zyx
 from fusionlab.kinematics.arm import STARTING_POSES
 from fusionlab.kinematics.upper_limb import UpperLimb
-from fusionlab.analysis.metrics import wrap_angle
 from fusionlab.recording import GroundTruth, Recording
 from fusionlab.runner import estimate_sensors, evaluate_run, plan_scenario, run_scenario
 from fusionlab.scenario import parse_scenario

@@ -8,6 +8,7 @@ import warnings
 import pytest
 
 import fusionlab
+from fusionlab.analysis.results import ScenarioResult
 from fusionlab.errors import (
     FusionlabError,
     FusionlabWarning,
@@ -16,7 +17,6 @@ from fusionlab.errors import (
     ScenarioError,
 )
 from fusionlab.registry import build_registry
-from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import plan_scenario, run_scenario
 from fusionlab.scenario import parse_scenario
 

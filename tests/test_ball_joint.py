@@ -9,8 +9,8 @@ from functools import cache
 import numpy as np
 import pytest
 
-from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
+from fusionlab.analysis import metrics
 from fusionlab.constraints.ball_joint import (
     BallJointAcc,
     bias_update,

@@ -6,11 +6,11 @@ import shutil
 
 import pytest
 
+from fusionlab.analysis.metrics import MetricValue
+from fusionlab.analysis.results import ScenarioResult
 from fusionlab.cli.main import main
 from fusionlab.errors import InputDataError, ParameterError, ScenarioError
-from fusionlab.analysis.metrics import MetricValue
 from fusionlab.registry import build_registry
-from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import RunOutcome, plan_scenario
 from fusionlab.scenario import parse_scenario
 from fusionlab.sources.broad_dataset import BroadDataset

@@ -8,8 +8,8 @@ import errno
 import pytest
 
 from fusionlab import runner
-from fusionlab.cli.main import main
 from fusionlab.analysis.results import ScenarioResult
+from fusionlab.cli.main import main
 
 SCENARIO = """
 [scenario]

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from fusionlab import quaternion as quat
+from fusionlab.analysis.metrics import inclination_error
 from fusionlab.estimators.ahrs_filters import AhrsMahony
 from fusionlab.estimators.strapdown import Strapdown
-from fusionlab.analysis.metrics import inclination_error
 from fusionlab.recording_io import save_recording
 from fusionlab.registry import build_registry
 from fusionlab.sources.replay import ReplaySource

@@ -11,8 +11,8 @@ from itertools import pairwise
 import numpy as np
 import pytest
 
-from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
+from fusionlab.analysis import metrics
 from fusionlab.constraints.ball_joint import BallJointAcc
 from fusionlab.constraints.base import SensorJoint, carry_descendants
 from fusionlab.constraints.heading import TwoDofHeading

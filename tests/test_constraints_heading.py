@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from fusionlab import quaternion as quat
+from fusionlab.analysis.metrics import relative_heading_error
 from fusionlab.constraints.base import SensorJoint
 from fusionlab.constraints.heading import (
     HingeHeading,
@@ -27,7 +28,6 @@ from fusionlab.errors import FusionlabWarning, InputDataError, ParameterError
 from fusionlab.estimators.zhou_hu import ZhouHuKF
 from fusionlab.kinematics.upper_limb import UpperLimb
 from fusionlab.live import LivePipeline
-from fusionlab.analysis.metrics import relative_heading_error
 from fusionlab.recording import ImuData
 from fusionlab.runner import compare, estimate_sensors
 from fusionlab.scenario import parse_scenario

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from fusionlab import quaternion as quat
+from fusionlab.analysis.results import FLAG, ScenarioResult
 from fusionlab.estimators.base import Diagnostic
 from fusionlab.hookspecs import hookimpl
 from fusionlab.recording import GroundTruth, ImuData, Recording
 from fusionlab.registry import build_registry
-from fusionlab.analysis.results import FLAG, ScenarioResult
 from fusionlab.runner import growth_flag, plan_scenario, run_scenario
 from fusionlab.scenario import parse_scenario
 

@@ -9,7 +9,6 @@ import math
 import numpy as np
 import pytest
 
-from fusionlab.errors import InputDataError, ParameterError
 from fusionlab.analysis.export import (
     Column,
     DataTable,
@@ -23,6 +22,7 @@ from fusionlab.analysis.export import (
     write_table,
 )
 from fusionlab.analysis.stats import bootstrap_mean_ci, pairwise_wilcoxon, summarize
+from fusionlab.errors import InputDataError, ParameterError
 
 
 def small_table() -> DataTable:

@@ -8,15 +8,15 @@ from matplotlib.container import BarContainer
 
 from fusionlab import figures
 from fusionlab.analysis import metrics
+from fusionlab.analysis.results import ScenarioResult
+from fusionlab.analysis.stats import bootstrap_mean_ci
 from fusionlab.errors import InputDataError, ParameterError
 from fusionlab.estimators.strapdown import Strapdown
 from fusionlab.estimators.zhou_hu import ZhouHuKF
 from fusionlab.kinematics.upper_limb import UpperLimb
-from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import estimate_sensors, plan_scenario, run_scenario
 from fusionlab.scenario import parse_scenario
 from fusionlab.sources.synthetic.source import SyntheticArmSource
-from fusionlab.analysis.stats import bootstrap_mean_ci
 
 MOTION = {"motion": "elevation", "amplitude_deg": 70.0, "duration": 6.0, "rate": 25.0}
 

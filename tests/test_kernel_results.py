@@ -15,8 +15,8 @@ import sys
 
 import pytest
 
-from fusionlab.estimators import kernels
 from fusionlab.analysis.results import ScenarioResult
+from fusionlab.estimators import kernels
 from fusionlab.runner import plan_scenario, run_scenario
 from fusionlab.scenario import parse_scenario
 

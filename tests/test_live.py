@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from fusionlab import quaternion as quat
+from fusionlab.analysis.metrics import inclination_error
 from fusionlab.calibration import static_orientation
 from fusionlab.errors import InputDataError, ParameterError
 from fusionlab.estimators.ahrs_filters import AhrsMahony
@@ -16,7 +17,6 @@ from fusionlab.estimators.strapdown import Strapdown
 from fusionlab.estimators.zhou_hu import ZhouHuKF
 from fusionlab.kinematics.upper_limb import UpperLimb
 from fusionlab.live import LivePipeline, LiveSummary, limit_duration, paced
-from fusionlab.analysis.metrics import inclination_error
 from fusionlab.sources.synthetic.source import SyntheticArmSource
 from fusionlab.stream import SensorReading, StreamSample, StreamStatus, stream_from_recording
 

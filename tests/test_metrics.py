@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
+from fusionlab.analysis import metrics
 from fusionlab.errors import InputDataError
 from fusionlab.kinematics.arm import STARTING_POSES, forward_kinematics
 from fusionlab.kinematics.base import Pose

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from fusionlab import quaternion as quat
+from fusionlab.analysis.metrics import evaluate_arm
+from fusionlab.analysis.results import ScenarioResult
 from fusionlab.errors import FusionlabError, ScenarioError
 from fusionlab.estimators.zhou_hu import ZhouHuKF
 from fusionlab.kinematics.base import Pose
 from fusionlab.kinematics.upper_limb import UpperLimb
-from fusionlab.analysis.metrics import evaluate_arm
 from fusionlab.recording import GroundTruth
-from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import RunOutcome, estimate_sensors, evaluate_run
 from fusionlab.scenario import parse_scenario
 from fusionlab.sources.synthetic.lab import SyntheticLabSource

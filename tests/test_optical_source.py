@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fusionlab.analysis.results import ScenarioResult
 from fusionlab.cli.main import main
 from fusionlab.errors import ScenarioError
 from fusionlab.optical.markers import to_z_up
 from fusionlab.recording import ImuData
 from fusionlab.recording_io import load_recording, save_recording
-from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import plan_scenario, run_scenario
 from fusionlab.scenario import load_scenario, parse_scenario
 from fusionlab.sources.base import FailedTrial

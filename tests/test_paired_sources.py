@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from fusionlab.errors import ParameterError
 from fusionlab.analysis.metrics import MetricValue
-from fusionlab.registry import build_registry
 from fusionlab.analysis.results import TABLE1_COLUMNS, ScenarioResult
+from fusionlab.analysis.stats import friedman_test
+from fusionlab.errors import ParameterError
+from fusionlab.registry import build_registry
 from fusionlab.runner import RunOutcome, plan_scenario
 from fusionlab.scenario import parse_scenario
-from fusionlab.analysis.stats import friedman_test
 
 from .fakes import FakePlugin
 

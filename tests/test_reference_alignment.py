@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from fusionlab import quaternion as quat
-from fusionlab.errors import ScenarioError
 from fusionlab.analysis.metrics import evaluate_orientations
+from fusionlab.errors import ScenarioError
 from fusionlab.recording import GroundTruth
 from fusionlab.registry import build_registry
 from fusionlab.runner import align_reference

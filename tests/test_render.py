@@ -6,8 +6,8 @@ import io
 
 from rich.console import Console
 
-from fusionlab.cli.render import print_tables
 from fusionlab.analysis.results import Table
+from fusionlab.cli.render import print_tables
 
 
 def test_wide_table_is_split_and_every_cell_printed():

@@ -11,9 +11,9 @@ import pytest
 
 import fusionlab.analysis.report as report_module
 from fusionlab import figures
+from fusionlab.analysis.report import build_report, file_sha256
 from fusionlab.cli.main import main
 from fusionlab.errors import ParameterError
-from fusionlab.analysis.report import build_report, file_sha256
 from fusionlab.runner import repetition_seed
 
 ARM = """

@@ -7,8 +7,8 @@ import json
 
 import pytest
 
-from fusionlab.registry import build_registry
 from fusionlab.analysis.results import ScenarioResult
+from fusionlab.registry import build_registry
 from fusionlab.runner import plan_scenario, repetition_seed, run_scenario
 from fusionlab.scenario import parse_scenario
 

@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from fusionlab import figures
-from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
+from fusionlab.analysis import metrics
+from fusionlab.analysis.results import ScenarioResult
+from fusionlab.analysis.traces import representative_sources, trace_scenario, trace_trial
 from fusionlab.errors import ParameterError
 from fusionlab.figures.scenario import (
     render_scenario_figures,
@@ -19,11 +21,9 @@ from fusionlab.figures.scenario import (
     write_figures,
 )
 from fusionlab.registry import build_registry
-from fusionlab.analysis.results import ScenarioResult
 from fusionlab.runner import plan_scenario, repetition_seed, run_scenario
 from fusionlab.scenario import parse_scenario
 from fusionlab.scenario.model import ComponentSpec
-from fusionlab.analysis.traces import representative_sources, trace_scenario, trace_trial
 
 from .fakes import FakePlugin
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from fusionlab.errors import InputDataError
 from fusionlab.analysis.stats import Summary, WilcoxonResult, paired_wilcoxon, summarize
+from fusionlab.errors import InputDataError
 
 
 def test_summarize_by_hand():

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from fusionlab.errors import InputDataError, ParameterError
 from fusionlab.analysis.stats import (
     Description,
     GroupMean,
@@ -28,6 +27,7 @@ from fusionlab.analysis.stats import (
     rank_biserial,
     summarize,
 )
+from fusionlab.errors import InputDataError, ParameterError
 
 # -- bootstrap ---------------------------------------------------------------------
 

@@ -8,8 +8,8 @@ import csv
 import numpy as np
 import pytest
 
-from fusionlab.figures.scenario import result_figures
 from fusionlab.analysis.results import ScenarioResult
+from fusionlab.figures.scenario import result_figures
 from fusionlab.runner import plan_scenario, run_scenario
 from fusionlab.scenario import parse_scenario
 

@@ -8,14 +8,14 @@ import pytest
 from scipy import stats as sps
 
 from fusionlab.analysis.results import ScenarioResult
-from fusionlab.runner import plan_scenario, run_scenario
-from fusionlab.scenario import parse_scenario
 from fusionlab.analysis.stats import (
     friedman_smallest_p,
     holm_smallest_p,
     wilcoxon_pairs_needed,
     wilcoxon_smallest_p,
 )
+from fusionlab.runner import plan_scenario, run_scenario
+from fusionlab.scenario import parse_scenario
 
 
 @pytest.mark.parametrize("n", [2, 3, 5, 6, 9])

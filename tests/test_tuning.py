@@ -9,12 +9,6 @@ import numpy as np
 import pytest
 
 from fusionlab import runner
-from fusionlab.errors import ParameterError, ScenarioError
-from fusionlab.estimators.zhou_hu import ZhouHuKF
-from fusionlab.hookspecs import hookimpl
-from fusionlab.registry import build_registry, get_registry
-from fusionlab.scenario.model import ComponentSpec
-from fusionlab.sources.synthetic.source import SyntheticArmSource
 from fusionlab.analysis.tuning import (
     POOLED,
     Objective,
@@ -33,6 +27,12 @@ from fusionlab.analysis.tuning import (
     select_tagp,
     tune,
 )
+from fusionlab.errors import ParameterError, ScenarioError
+from fusionlab.estimators.zhou_hu import ZhouHuKF
+from fusionlab.hookspecs import hookimpl
+from fusionlab.registry import build_registry, get_registry
+from fusionlab.scenario.model import ComponentSpec
+from fusionlab.sources.synthetic.source import SyntheticArmSource
 
 from .fakes import Frozen, StillSource
 

@@ -21,7 +21,6 @@ from fusionlab.xbus import MID, Message, encode, set_period
 from fusionlab.xbus.emulator import MTX_DID_BASE, XM_DID, Emulator
 from fusionlab.xbus.session import DeviceError, DeviceTimeout, XbusSession
 
-
 REPLY = 2.0  # seconds for an answer the device does give (only reached when it is wrong)
 WAIT = 20.0  # bound on waiting for a device event
 

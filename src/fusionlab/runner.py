@@ -54,8 +54,8 @@ from .scenario.model import ComponentSpec, Scenario
 from .sources.base import FailedTrial
 
 if TYPE_CHECKING:
-    from .executors import Executor, Ready, Task
     from .analysis.results import ScenarioResult
+    from .executors import Executor, Ready, Task
     from .optical.calibration import ReferenceCalibration
 
 FloatArray = NDArray[np.float64]
@@ -759,9 +759,9 @@ def compare(scenario: Any, /, *, registry: Registry | None = None,
     """
     import warnings
 
+    from .analysis.results import ScenarioResult
     from .errors import FusionlabWarning
     from .executors import parse_executor
-    from .analysis.results import ScenarioResult
 
     reg = registry or get_registry()
     loaded = _scenario_with_overrides(scenario, overrides, reg)

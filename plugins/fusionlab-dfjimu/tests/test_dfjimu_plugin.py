@@ -12,8 +12,8 @@ import pytest
 from dfjimu.utils.common import quat2matrix, quatmultiply
 from fusionlab_dfjimu.ball_joint import DfjimuAcc, advanced, heading_offsets
 
-from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
+from fusionlab.analysis import metrics
 from fusionlab.constraints import SensorJoint
 from fusionlab.errors import (
     FusionlabWarning,

@@ -11,8 +11,8 @@ import pytest
 from fusionlab_imufusion import filter as fmod
 from fusionlab_imufusion.filter import ImuFusion
 
-from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
+from fusionlab.analysis import metrics
 from fusionlab.data import broad_sample_trials
 from fusionlab.errors import InputDataError, ParameterError, PluginError
 from fusionlab.estimators import Estimator

@@ -12,8 +12,8 @@ import qmt
 from fusionlab_qmt.heading import QmtHeading, aligning_rotation, olsson_axes
 from scipy.spatial.transform import Rotation
 
-from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
+from fusionlab.analysis import metrics
 from fusionlab.constraints import SensorJoint
 from fusionlab.errors import InputDataError, MissingDependencyError, ParameterError
 from fusionlab.estimators.zhou_hu import ZhouHuKF

@@ -10,8 +10,8 @@ import pytest
 import vqf
 from fusionlab_vqf.filters import VQF_PARAMS, Vqf, VqfBasic, VqfOffline, heading_alignment
 
-from fusionlab.analysis import metrics
 from fusionlab import quaternion as quat
+from fusionlab.analysis import metrics
 from fusionlab.data import broad_sample_trials
 from fusionlab.errors import InputDataError, ParameterError
 from fusionlab.estimators import Estimator

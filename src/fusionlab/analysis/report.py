@@ -40,10 +40,10 @@ from .. import __version__
 from ..errors import FusionlabError, ParameterError, ScenarioError
 from ..executors import Executor
 from ..registry import Registry, get_registry
-from .results import ScenarioResult, Table, to_markdown, versions
 from ..runner import RunOutcome, describe_error, plan_scenario, run_scenario
 from ..scenario import load_scenario
 from ..scenario.model import Scenario
+from .results import ScenarioResult, Table, to_markdown, versions
 
 #: Name of the report file inside the output directory.
 REPORT_FILE = "report.md"

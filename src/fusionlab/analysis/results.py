@@ -28,10 +28,10 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import FusionlabError, MissingDependencyError
-from .metrics import METRICS
 from ..registry import Registry, get_registry
 from ..runner import Plan, RunOutcome
 from ..scenario.model import ComponentSpec, Scenario, SweepSpec
+from .metrics import METRICS
 from .stats import (
     friedman_smallest_p,
     friedman_test,

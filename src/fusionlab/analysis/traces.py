@@ -26,7 +26,6 @@ from ..constraints.metrics import constraint_metrics
 from ..constraints.stage import constrain_sensors
 from ..errors import FusionlabError, InputDataError, ParameterError
 from ..kinematics.base import Pose
-from .metrics import MetricValue, evaluate_orientations
 from ..recording import GroundTruth, Recording
 from ..registry import Registry, get_registry
 from ..runner import (
@@ -42,6 +41,7 @@ from ..runner import (
     solve_pose,
 )
 from ..scenario.model import ComponentSpec, Scenario
+from .metrics import MetricValue, evaluate_orientations
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

@@ -80,11 +80,11 @@ import numpy as np
 
 from .. import runner
 from ..errors import FusionlabError, InputDataError, ParameterError, ScenarioError
-from .metrics import JOINT_TARGETS, METRICS, SEGMENT_TARGETS, MetricValue
 from ..recording import Recording
 from ..registry import Registry, get_registry
 from ..scenario import params as P
 from ..scenario.model import INITIAL_ORIENTATIONS, ComponentSpec
+from .metrics import JOINT_TARGETS, METRICS, SEGMENT_TARGETS, MetricValue
 
 __all__ = [
     "POOLED",

@@ -20,9 +20,9 @@ from rich.progress import (
 )
 from rich.table import Table as RichTable
 
+from ..analysis.results import Table
 from ..errors import FusionlabError
 from ..registry import Component, Registry
-from ..analysis.results import Table
 
 T = TypeVar("T")
 

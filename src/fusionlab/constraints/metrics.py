@@ -20,8 +20,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from ..kinematics.joints import Joint
 from ..analysis.metrics import MetricValue
+from ..kinematics.joints import Joint
 from ..recording import Recording
 from .base import ConstraintResult
 

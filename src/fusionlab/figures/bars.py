@@ -7,10 +7,22 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputDataError
 from ..analysis.metrics import METRICS
-from . import (COLUMN_WIDTH, PAPER_STYLE, FigureData, Margins, color_for, legend_below, legend_height, mean_ci,
-               new_figure, paper_style, suptitle_top, text_height)
+from ..errors import InputDataError
+from . import (
+    COLUMN_WIDTH,
+    PAPER_STYLE,
+    FigureData,
+    Margins,
+    color_for,
+    legend_below,
+    legend_height,
+    mean_ci,
+    new_figure,
+    paper_style,
+    suptitle_top,
+    text_height,
+)
 
 _TARGET_NAMES = {"upper_arm": "upper arm", "forearm": "forearm", "elbow": "elbow",
                  "wrist": "wrist"}

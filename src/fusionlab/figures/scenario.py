@@ -37,8 +37,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..analysis import metrics
 from .. import quaternion as quat
+from ..analysis import metrics
 from ..analysis.metrics import JOINT_TARGETS
 from . import DEFAULT_DPI, FigureData
 from .bars import error_bars
@@ -48,11 +48,11 @@ from .timeseries import orientation_over_time
 from .trajectories import joint_trajectories
 
 if TYPE_CHECKING:
+    from ..analysis.traces import EstimatorTrace, Trace
     from ..executors import Executor
     from ..registry import Registry
     from ..runner import Plan
     from ..scenario.model import Scenario
-    from ..analysis.traces import EstimatorTrace, Trace
 
 #: Families of error-bar figures: file-stem tag -> (panel title -> metrics). A panel
 #: is drawn when the rows have any of its metrics; a family when it has a panel.

@@ -8,8 +8,20 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputDataError
-from . import (COLUMN_WIDTH, PAPER_STYLE, FigureData, Margins, color_for, legend_below, legend_height, mean_ci,
-               new_figure, paper_style, suptitle_top, text_height)
+from . import (
+    COLUMN_WIDTH,
+    PAPER_STYLE,
+    FigureData,
+    Margins,
+    color_for,
+    legend_below,
+    legend_height,
+    mean_ci,
+    new_figure,
+    paper_style,
+    suptitle_top,
+    text_height,
+)
 from .bars import _TARGET_NAMES, _UNIT_NAMES, Rows, _rows
 
 

@@ -7,11 +7,20 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..analysis import metrics
 from .. import quaternion as quat
+from ..analysis import metrics
 from ..errors import InputDataError
-from . import (TRUTH_COLOR, FigureData, Margins, color_for, legend_below, legend_height, new_figure,
-               suptitle_top, text_height)
+from . import (
+    TRUTH_COLOR,
+    FigureData,
+    Margins,
+    color_for,
+    legend_below,
+    legend_height,
+    new_figure,
+    suptitle_top,
+    text_height,
+)
 
 _AXES = ("x (roll)", "y (pitch)", "z (yaw)")
 

@@ -10,8 +10,20 @@ from numpy.typing import ArrayLike
 from ..errors import InputDataError
 from ..kinematics.base import Pose
 from ..recording import GroundTruth
-from . import (PAGE_WIDTH, PAPER_STYLE, TRUTH_COLOR, FigureData, Margins, color_for, legend_below, legend_height,
-               new_figure, paper_style, suptitle_top, text_height)
+from . import (
+    PAGE_WIDTH,
+    PAPER_STYLE,
+    TRUTH_COLOR,
+    FigureData,
+    Margins,
+    color_for,
+    legend_below,
+    legend_height,
+    new_figure,
+    paper_style,
+    suptitle_top,
+    text_height,
+)
 
 _SHORT_AXES = ("x, forward", "y, left", "z, up")
 #: (horizontal axis, vertical axis, title) of the two plane views.

@@ -10,6 +10,21 @@ with :func:`check_estimator`, or one pytest test per check with
 is imported only by the ``parametrize_*`` functions.
 """
 
+from .constraint_checks import (
+    CONSTRAINT_CHECK_NAMES,
+    CONSTRAINT_CHECKS,
+    ConstraintTags,
+    check_constraint,
+    check_constraint_batch_equals_online,
+    check_constraint_corrects_heading,
+    check_constraint_heading_invariance,
+    check_constraint_inputs_not_mutated,
+    check_constraint_invalid_input,
+    check_constraint_output,
+    check_constraint_reset_reproducible,
+    get_constraint_tags,
+    parametrize_constraint_checks,
+)
 from .estimator_checks import (
     ALL_CHECKS,
     CHECK_NAMES,
@@ -30,21 +45,6 @@ from .estimator_checks import (
     check_rotation_sign,
     get_tags,
     parametrize_with_checks,
-)
-from .constraint_checks import (
-    CONSTRAINT_CHECK_NAMES,
-    CONSTRAINT_CHECKS,
-    ConstraintTags,
-    check_constraint,
-    check_constraint_batch_equals_online,
-    check_constraint_corrects_heading,
-    check_constraint_heading_invariance,
-    check_constraint_inputs_not_mutated,
-    check_constraint_invalid_input,
-    check_constraint_output,
-    check_constraint_reset_reproducible,
-    get_constraint_tags,
-    parametrize_constraint_checks,
 )
 from .registration import check_plugin_registration
 from .source_checks import (

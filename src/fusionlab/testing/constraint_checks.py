@@ -42,8 +42,8 @@ from typing import Any
 import numpy as np
 
 from .. import quaternion as quat
-from ..constraints.base import Constraint, ConstraintResult, SensorJoint
 from ..analysis.metrics import relative_heading_error
+from ..constraints.base import Constraint, ConstraintResult, SensorJoint
 from ..recording import ImuData
 from ..stream import SensorReading
 from .chain_signals import SIGNAL_TYPES, ChainSignal, chain_signal

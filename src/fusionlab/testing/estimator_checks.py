@@ -45,8 +45,8 @@ from typing import Any
 import numpy as np
 
 from .. import quaternion as quat
-from ..estimators.base import Estimator
 from ..analysis.metrics import inclination_error, total_angle_error
+from ..estimators.base import Estimator
 from . import signals as sig
 
 EstimatorFactory = Callable[[], Estimator]

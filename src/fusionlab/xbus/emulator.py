@@ -55,8 +55,8 @@ import termios
 import threading
 import time
 import tty
-from dataclasses import dataclass, field
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any, Self
 
 import numpy as np

@@ -10,8 +10,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ...errors import ParameterError
-from ...validation import check_bool
 from ...recording import Recording
+from ...validation import check_bool
 from ..base import Source
 from .motion import MOTIONS, Motion, make_motion
 from .sensor_model import PRESETS, SensorModel, get_preset
