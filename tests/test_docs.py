@@ -13,14 +13,19 @@ README = (ROOT / "README.md").read_text(encoding="utf-8")
 
 RUN = ("python3 -m venv .venv && . .venv/bin/activate && pip install . && "
        "fusionlab compare scenarios/kf_vs_strapdown.toml")
-TEST = ('python3 -m venv .venv && . .venv/bin/activate && pip install ".[test]" ./plugins/* && '
-        "python -m pytest")
+INSTALL_AND_TEST = 'pip install ".[test]" ./plugins/* && python -m pytest -n auto --dist loadfile'
+TEST = "python3 -m venv .venv && . .venv/bin/activate && " + INSTALL_AND_TEST
 
 
 def test_readme_keeps_the_two_commands_exactly():
     blocks = re.findall(r"```bash\n(.*?)```", README, flags=re.DOTALL)
     lines = [line for b in blocks for line in b.splitlines()]
     assert RUN in lines and TEST in lines
+
+
+def test_ci_runs_the_readme_test_command_verbatim():
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8").splitlines()
+    assert INSTALL_AND_TEST in ci
 
 
 def test_readme_shows_describe_and_the_python_api():
