@@ -18,8 +18,9 @@ repetitions, with each default and with one parameter changed at a time.
 Table 2, the failure modes, each on the motion that provokes it: a hinge axis to be
 estimated from a motion that does not excite the joint (only the elbow moving, the
 arm still) — the run fails with the reason; a wrong axis (the flexion axis declared
-20° off) — its windows are rejected and the heading is left uncorrected; a 2-DoF
-elbow declared as a hinge — the same; a fast motion (the joint exercise at 2.5× its
+20° off) — enough windows pass the residual limit for the wrong axis to be followed;
+a 2-DoF elbow declared as a hinge — its windows are rejected and the heading is left
+nearly uncorrected; a fast motion (the joint exercise at 2.5× its
 speed, T = 2 s) — the filters' inclination errors grow. Printed: the elbow's relative
 heading with and without the constraint, or the failure.
 """
