@@ -102,11 +102,13 @@ and the joint exercise, none of the motions the scenario tables report), the
 defaults are 2 s windows, ``τ`` = 1.5 s and drifts up to 10°/s, the gyro
 constraint weighted 0.3, and windows rejected above an RMS residual of 0.05 (hinge) or
 0.1 (2-DoF), which a correct axis stays well below. A wrong constraint is not
-rescued by the limit: on the joint exercise (moving trunk, MTx errors) an axis
-declared 20° off leaves 19.4° of relative heading error with it and 16.1° with every
-window accepted, a 2-DoF elbow declared a hinge 18.7° and 22.9°, against 22.7°
-uncorrected; the limit makes such a failure visible (``windows_used`` against
-``windows_rated``, the ``residual`` series) instead of a correction that follows it.
+rescued by the limit: on the joint exercise (moving trunk, MTx errors, ``zhou-hu-kf``)
+a 2-DoF elbow declared a hinge has its windows rejected (2.1° of relative heading
+error against 2.0° uncorrected), but a flexion axis declared 20° off passes enough
+windows to be followed (19.6° with the limit, 16.2° with every window accepted;
+``benchmarks/joint_constraints.py --only failures``). Such a failure shows in
+``windows_used`` against ``windows_rated`` and in the ``residual`` series, not as a
+failure of the run.
 
 **Stillness hold**. While both sensors' rates stay below ``still_threshold_deg_s``
 (4°/s) for ``still_time`` (3 s), the joint does not move, so any change of the
