@@ -20,6 +20,8 @@ from fusionlab.sources.mtx import MtxSource
 from fusionlab.xbus.emulator import Emulator
 from fusionlab.xbus.session import ConnectionLost, DeviceTimeout
 
+from .child_signals import restore_interrupts
+
 pytestmark = pytest.mark.timing
 
 
@@ -156,13 +158,6 @@ def _first_lines(stream, n: int, *, timeout: float) -> list[str]:
     return got
 
 
-def _interrupts_restored() -> None:
-    """In the child, before it runs: SIGINT's default action back. A test run started in the
-    background of a non-interactive shell (``cmd &``) inherits SIGINT ignored, and Python
-    then installs no KeyboardInterrupt handler: the command would never see Ctrl-C."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 def test_emulate_command_with_faults_serves_a_live_session(capsys):
     """The command itself: it prints its pseudo-terminal and faults, arms the faults when
     a client starts measuring (SAMPLE counts the session's samples, however long the
@@ -171,7 +166,7 @@ def test_emulate_command_with_faults_serves_a_live_session(capsys):
         [sys.executable, "-m", "fusionlab.cli.main", "emulate", "mtx", "--drop", "24@50",
          "--corrupt-checksums", "4@100"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        preexec_fn=_interrupts_restored)  # noqa: PLW1509
+        preexec_fn=restore_interrupts)  # noqa: PLW1509
     try:
         head = _first_lines(proc.stdout, 3, timeout=60.0)
         assert len(head) == 3, head

@@ -29,6 +29,8 @@ from fusionlab.recording_io import save_recording
 from fusionlab.sources.synthetic.source import SyntheticArmSource
 from fusionlab.stream import stream_from_recording
 
+from .child_signals import restore_interrupts
+
 ANSI = re.compile(r"\x1b\[[0-9;?]*[ -/]*[@-~]|\x1b\][^\x07\x1b]*(\x07|\x1b\\)|\x1b[=>()][0-9A-Za-z]?")
 HEADER = "fusionlab live ·"
 REFRESH_PER_SECOND = 4  # the CLI's cap on redraws (fusionlab.cli.live.run_live's default)
@@ -147,16 +149,13 @@ def _child_setup() -> None:
     """In the child before exec: a terminal session as a user's shell would give it.
 
     The pty becomes the controlling terminal (so Ctrl-C typed into it is a SIGINT
-    to the child), and SIGINT/SIGQUIT get their default action back: a test run
-    started in the background of a non-interactive shell (``cmd &``) inherits them
-    ignored, and Python then never installs its KeyboardInterrupt handler.
+    to the child), and SIGINT/SIGQUIT get their default action back
+    (:func:`restore_interrupts`).
     """
     import fcntl
-    import signal
     import termios
 
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    signal.signal(signal.SIGQUIT, signal.SIG_DFL)
+    restore_interrupts()
     fcntl.ioctl(0, termios.TIOCSCTTY, 0)
 
 
