@@ -15,6 +15,7 @@ from fusionlab import quaternion as quat
 from fusionlab.analysis.metrics import relative_heading_error
 from fusionlab.constraints.base import SensorJoint
 from fusionlab.constraints.heading import (
+    POOR_FIT,
     HingeHeading,
     TwoDofHeading,
     dot_coefficients,
@@ -231,6 +232,47 @@ def test_windows_of_a_wrong_axis_are_rejected():
     assert right.diagnostics["elbow.windows_used"] == right.diagnostics["elbow.windows_rated"]
     assert wrong.diagnostics["elbow.windows_used"] < 0.3 * wrong.diagnostics["elbow.windows_rated"]
     assert np.median(wrong.series["elbow.residual"]) > HingeHeading().max_residual
+
+
+def test_an_axis_a_little_off_passes_every_window_and_is_warned_about():
+    """An axis 10° off keeps every window's residual under max_residual, so the
+    correction follows it; the median residual of the windows gives it away."""
+    s = chain_signal("hinge")
+    j = s.joints[0]
+    off = quat.rotate(quat.from_rotvec([math.radians(10.0), 0.0, 0.0]), np.asarray(j.axes[0]))
+    right = HingeHeading().apply(s.imu, offset_inputs(s, HingeHeading()), rate=s.rate, joints=s.joints)
+    wrong = HingeHeading().apply(s.imu, offset_inputs(s, HingeHeading()), rate=s.rate,
+                                 joints=(_with_axes(j, (tuple(off), j.axes[1])),))
+    limit = HingeHeading().max_residual
+    assert right.warnings == () and right.diagnostics["elbow.median_residual"] < 0.1 * limit
+    assert wrong.diagnostics["elbow.windows_used"] == wrong.diagnostics["elbow.windows_rated"]
+    assert POOR_FIT * limit < wrong.diagnostics["elbow.median_residual"] < limit
+    [warning] = wrong.warnings
+    assert warning.startswith("elbow: the joint's axes fit the motion poorly: median window residual 0.026")
+
+
+def test_a_wrong_axis_flags_the_run_and_the_table_says_why():
+    """Through compare: the flexion axis declared 20° off on the joint exercise (a
+    training motion) is followed; the run is scored, flagged on the forearm and the
+    joint positions, and the note gives the reason. The filter alone is not flagged."""
+    tilted = [[0.0, math.sin(math.radians(20.0)), -math.cos(math.radians(20.0))], [1.0, 0.0, 0.0]]
+    source = {**ARM, "motion": "joint_exercise"}
+    doc = _arm_doc(source, {"type": "2dof", "axes": tilted}, repetitions=1)
+    doc["metrics"]["include"] += ["rms_inclination"]
+    result = compare(parse_scenario(doc))
+    by_label = {o.estimator: o for o in result.outcomes}
+    assert by_label["kf"].flags == ()
+    corrected = by_label["kf + 2dof-heading"]
+    assert corrected.ok
+    [flag] = corrected.flags
+    assert flag.startswith("forearm: 2dof-heading: elbow: the joint's axes fit the motion poorly")
+    [table] = result.tables()
+    column = table.columns.index("kf + 2dof-heading")
+    cells = {(row[0], row[1]): row[3][column] for row in table.rows}
+    assert cells[("forearm", "rms_inclination")].endswith(" †1")
+    assert "†" not in cells[("upper_arm", "rms_inclination")]
+    assert any("kf + 2dof-heading: 1 of 1 runs are flagged and are in the mean" in n and "elbow: the joint's axes"
+               in n for n in table.notes)
 
 
 def test_a_2dof_elbow_treated_as_a_hinge_is_rejected_window_by_window():

@@ -100,7 +100,7 @@ def test_the_table_marks_flagged_runs_and_says_why():
     assert FLAG not in cells["ok"]
     assert cells["bad"].endswith(f" {FLAG}3")
     note = next(n for n in table.notes if n.startswith(FLAG))
-    assert "bad: 3 of 3 runs look diverged and are in the mean" in note
+    assert "bad: 3 of 3 runs are flagged and are in the mean" in note
     assert "offset estimate beyond what a gyroscope has" in note
     # the diagnostics are not rows of the printed table
     assert {row[1] for row in table.rows} == {"rms_inclination"}

@@ -17,9 +17,10 @@ sources of one scenario are paired by repetition.
 Diagnostics: an estimator that describes its own run (``diagnostics_`` and
 ``divergence_``, :mod:`fusionlab.estimators.base`) has those figures added to the
 run's metrics, per sensor's target, whatever ``[metrics] include`` selects; and a run
-is flagged (:attr:`RunOutcome.flags`) when the estimator says it looks diverged or
-when its inclination error grows without bound (:func:`growth_flag`). The tables
-mark flagged runs and give the reasons.
+is flagged (:attr:`RunOutcome.flags`) when the estimator says it looks diverged, when
+its inclination error grows without bound (:func:`growth_flag`), or when a joint
+constraint doubts what it did (its ``warnings``, such as declared axes that fit the
+motion poorly). The tables mark flagged runs and give the reasons.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ from .analysis.metrics import (
     inclination_error,
 )
 from .constraints.metrics import constraint_metrics
-from .constraints.stage import constrain_sensors, sensor_segments
+from .constraints.stage import constrain_sensors, constraint_flags, sensor_segments
 from .errors import FusionlabError, InputDataError
 from .recording import GroundTruth, Recording
 from .registry import Registry, get_registry
@@ -84,7 +85,8 @@ class RunOutcome:
     #: ``backend_``: ``"kernel"`` (compiled) or ``"reference"``; ``None`` when the
     #: estimator does not say (it has no compiled kernel of fusionlab's).
     backend: str | None = None
-    #: Why the run looks diverged, one sentence each naming the target (empty: it does not).
+    #: Why the run looks diverged or doubtful, one sentence each naming the target
+    #: (empty: it does not).
     flags: tuple[str, ...] = ()
 
     @property
@@ -683,6 +685,8 @@ def _run_one(job: _Job, run: _RunKey, recording: Recording) -> RunOutcome:
             metrics += constraint_metrics(recording, corrections, body.joint_definitions())  # type: ignore[union-attr]
         diag, flags = diagnostic_metrics(recording, reported, body)
         flags += growth_flag(recording, sensor_q, body)
+        if corrections:
+            flags += constraint_flags(corrections, body.joint_definitions())  # type: ignore[union-attr]
     except Exception as exc:  # noqa: BLE001 - reported in the table, never fatal
         return failed(describe_error(exc))
     metrics = included(metrics, job.metrics)

@@ -787,7 +787,7 @@ def sweep_columns(scenario: Scenario) -> list[tuple[str, SweepSpec]]:
              else f"{s.target}.{s.param}", s) for s in sweeps]
 
 
-#: Marks a cell that averages runs which look diverged (followed by their number).
+#: Marks a cell that averages flagged runs (diverged or doubtful; followed by their number).
 FLAG = "†"
 #: Up to this many flagged runs of an estimator, a table's note gives every reason …
 _FLAGS_LISTED = 3
@@ -803,7 +803,7 @@ def _flags_target(outcome: RunOutcome, target: str) -> bool:
 
 
 def _flag_notes(runs: Sequence[RunOutcome], labels: Sequence[str]) -> list[str]:
-    """One note per estimator with runs that look diverged: how many, which, and why
+    """One note per estimator with flagged runs (diverged or doubtful): how many, which, and why
     (every reason of a few runs; of many, their names and the first one's reasons)."""
     notes = []
     for est in labels:
@@ -811,7 +811,7 @@ def _flag_notes(runs: Sequence[RunOutcome], labels: Sequence[str]) -> list[str]:
         if not flagged:
             continue
         total = sum(1 for o in runs if o.estimator == est)
-        head = f"{FLAG} {est}: {len(flagged)} of {total} runs look diverged and are in the mean"
+        head = f"{FLAG} {est}: {len(flagged)} of {total} runs are flagged and are in the mean"
         if len(flagged) <= _FLAGS_LISTED:
             notes.append(f"{head}: " + "; ".join(f"{o.trial}: {'; '.join(o.flags)}" for o in flagged))
             continue

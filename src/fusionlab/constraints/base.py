@@ -46,10 +46,13 @@ Conventions every implementation follows (as for estimators):
 * What could not be done (a joint axis that the motion never made observable) is
   reported in ``failures_``, one line each; the runner then fails the run with those
   lines rather than scoring an uncorrected estimate as if it were corrected.
+* What was done but is doubtful (declared axes that fit the motion poorly) is
+  reported in ``warnings_``, one line each; the run is scored, and flagged with
+  those lines (:attr:`~fusionlab.runner.RunOutcome.flags`).
 
 Subclasses implement ``_reset`` and ``_update`` and fill the ``_`` attributes the
 result is built from (``joint_axes_``, ``joint_centers_``, ``segment_lengths_``,
-``diagnostics_``, ``failures_``); a subclass with a fast batch path overrides
+``diagnostics_``, ``failures_``, ``warnings_``); a subclass with a fast batch path overrides
 ``_apply_batch`` and must give the same numbers as the per-sample path.
 """
 
@@ -148,6 +151,9 @@ class ConstraintResult:
         the rating of the window), as documented by the method.
     failures:
         What the method could not do, one line each (empty when all went well).
+    warnings:
+        What the method did but doubts, one line each, starting with the joint's
+        name (``"elbow: …"``); the corrected orientations are still given.
     """
 
     orientations: Mapping[str, FloatArray] = field(default_factory=dict)
@@ -157,12 +163,14 @@ class ConstraintResult:
     diagnostics: Mapping[str, float | str] = field(default_factory=dict)
     series: Mapping[str, FloatArray] = field(default_factory=dict)
     failures: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("orientations", "joint_axes", "joint_centers", "segment_lengths", "diagnostics",
                      "series"):
             object.__setattr__(self, name, _frozen(getattr(self, name)))
         object.__setattr__(self, "failures", tuple(self.failures))
+        object.__setattr__(self, "warnings", tuple(self.warnings))
 
     @property
     def ok(self) -> bool:
@@ -185,6 +193,7 @@ class Constraint(ABC):
     segment_lengths_: dict[str, float]
     diagnostics_: dict[str, float | str]
     failures_: list[str]
+    warnings_: list[str]
 
     # -- parameters ---------------------------------------------------------------
 
@@ -256,6 +265,7 @@ class Constraint(ABC):
         self.segment_lengths_ = {}
         self.diagnostics_ = {}
         self.failures_ = []
+        self.warnings_ = []
         self._series: dict[str, list[float]] = {}
         self._all_joints = tuple(joints)  # every joint, not only the method's: for carry_descendants
         self._acted = frozenset(j.name for j in mine)
@@ -411,6 +421,7 @@ class Constraint(ABC):
             diagnostics=dict(self.diagnostics_),
             series={k: np.asarray(v, dtype=float) for k, v in self._series.items()},
             failures=tuple(self.failures_),
+            warnings=tuple(self.warnings_),
         )
 
     # -- for subclasses -----------------------------------------------------------

@@ -106,9 +106,10 @@ rescued by the limit: on the joint exercise (moving trunk, MTx errors, ``zhou-hu
 a 2-DoF elbow declared a hinge has its windows rejected (2.1° of relative heading
 error against 2.0° uncorrected), but a flexion axis declared 20° off passes enough
 windows to be followed (19.6° with the limit, 16.2° with every window accepted;
-``benchmarks/joint_constraints.py --only failures``). Such a failure shows in
-``windows_used`` against ``windows_rated`` and in the ``residual`` series, not as a
-failure of the run.
+``benchmarks/joint_constraints.py --only failures``). Such a run is not failed but
+warned about (``warnings_``, which ``compare`` turns into a flag of the run) when the
+median residual of the informative windows exceeds :data:`POOR_FIT` of
+``max_residual``: the axes fit the motion poorly.
 
 **Stillness hold**. While both sensors' rates stay below ``still_threshold_deg_s``
 (4°/s) for ``still_time`` (3 s), the joint does not move, so any change of the
@@ -129,7 +130,8 @@ Outputs
 Per joint, series ``"<joint>.heading_offset"`` (the ``δ`` applied at each sample,
 rad), ``"<joint>.rating"`` (the last window's rating) and ``"<joint>.holding"``
 (1 while the stillness hold is on); diagnostics ``"<joint>.windows_used"``,
-``"<joint>.windows_rated"``, and for an estimated axis ``"<joint>.axis_found_s"``
+``"<joint>.windows_rated"``, ``"<joint>.median_residual"`` (of the windows rated
+``min_rating`` or better; the warning above), and for an estimated axis ``"<joint>.axis_found_s"``
 (s after the start), ``"<joint>.axis_excitation"``, ``"<joint>.axis_contrast"``;
 series ``"<joint>.residual"``, the last window's RMS residual at its minimum.
 """
@@ -149,7 +151,7 @@ from numpy.typing import NDArray
 from .. import quaternion as quat
 from ..errors import InputDataError, ParameterError
 from ..validation import check_bool, check_number, check_positive
-from .base import Constraint, ImuSample, SensorJoint, carried
+from .base import Constraint, ConstraintResult, ImuSample, SensorJoint, carried
 from .joint_axis import AXIS_METHODS, AxisEstimate, estimate_hinge_axis
 
 FloatArray = NDArray[np.float64]
@@ -167,6 +169,15 @@ INIT_MARGIN = 0.02
 AXIS_MIN_S = 10.0
 #: Seconds between axis-estimation attempts while the axis is not known.
 AXIS_RETRY_S = 2.0
+#: A joint whose informative windows (rated ``min_rating`` or better) have a median RMS
+#: residual above this fraction of ``max_residual`` gets a warning: its axes fit the
+#: motion poorly. Chosen on the training motions (reach, hand to mouth, joint exercise;
+#: MTx errors, trunk 10°/6 s, ``zhou-hu-kf``, 3 seeds): with the true axes the median is
+#: 0.03-0.28 of the limit, with the flexion axis declared 10° off 0.58-0.80, 20° off
+#: 1.12-1.72 (hinge and 2-DoF elbows alike).
+POOR_FIT = 0.4
+#: Fewer informative windows than this say nothing about the fit.
+POOR_FIT_MIN_WINDOWS = 5
 _EZ = np.array([0.0, 0.0, 1.0])
 
 
@@ -306,6 +317,7 @@ class _JointState:
     drift: float = 0.0
     rating: float = 0.0
     residual: float = 0.0
+    residuals: list[float] = field(default_factory=list)  # of the windows rated min_rating or better
     still_samples: int = 0
     hold: tuple[float, FloatArray, FloatArray] | None = None  # (δ, q_a, q_b) when the hold began
     next_axis_try: float = 0.0
@@ -511,6 +523,8 @@ class HeadingCorrection(Constraint):
         name = joint.name
         self.diagnostics_[f"{name}.windows_rated"] = int(self.diagnostics_[f"{name}.windows_rated"]) + 1
         residual = st.residual = math.sqrt(max(cost, 0.0) / weight) if weight > 0 else math.inf
+        if st.rating >= self.min_rating:
+            st.residuals.append(residual)
         if st.rating < self.min_rating or residual > self.max_residual:
             return
         info = np.array([r[2][0, 0] + r[2][1, 1] for r in st.rows])
@@ -529,6 +543,27 @@ class HeadingCorrection(Constraint):
             st.delta, st.drift = filter_update(st.delta, st.drift, delta, t - centre, st.rating, self._period,
                                                self.tau, math.radians(self.max_drift_deg_s))
         self.diagnostics_[f"{name}.windows_used"] = int(self.diagnostics_[f"{name}.windows_used"]) + 1
+
+    def _result(self, orientations: Mapping[str, FloatArray]) -> ConstraintResult:
+        self._report_fit()
+        return super()._result(orientations)
+
+    def _report_fit(self) -> None:
+        """``<joint>.median_residual`` and a warning for a joint whose axes fit the motion
+        poorly (:data:`POOR_FIT`), for the windows so far."""
+        warnings = []
+        for j in self.joints_:
+            residuals = self._state[j.name].residuals
+            if not residuals:
+                continue
+            median = float(np.median(residuals))
+            self.diagnostics_[f"{j.name}.median_residual"] = median
+            if len(residuals) >= POOR_FIT_MIN_WINDOWS and median > POOR_FIT * self.max_residual:
+                warnings.append(
+                    f"{j.name}: the joint's axes fit the motion poorly: median window residual {median:.3f}, "
+                    f"{median / self.max_residual:.2f} of max_residual {self.max_residual:g} (true axes stay below "
+                    f"{POOR_FIT:g} of it in simulation; 10° off about 0.6); check the joint's axes and type")
+        self.warnings_[:] = warnings
 
 
 _COMMON_PARAMS = """

@@ -119,6 +119,20 @@ def constrain_sensors(constraints: Sequence[tuple[str, Constraint]], recording: 
     return q, results
 
 
+def constraint_flags(results: Sequence[tuple[str, ConstraintResult]], definitions: Sequence[Joint]) -> list[str]:
+    """The methods' warnings as run flags (:attr:`fusionlab.runner.RunOutcome.flags`):
+    ``"<child segment>: <label>: <warning>"``, the segment whose orientation the method
+    corrected at the joint the warning names (its first word), so that the tables mark
+    that segment's rows and the joint positions below it."""
+    child = {d.name: d.child for d in definitions}
+    flags = []
+    for label, result in results:
+        for warning in result.warnings:
+            segment = child.get(warning.split(":", 1)[0].strip())
+            flags.append(f"{segment}: {label}: {warning}" if segment else f"{label}: {warning}")
+    return flags
+
+
 def _nothing_to_do(label: str, method: Constraint, definitions: Sequence[Joint],
                    joints: Sequence[SensorJoint], segment_of: Mapping[str, str]) -> str:
     types = " and ".join(method.joint_types)

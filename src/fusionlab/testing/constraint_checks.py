@@ -302,8 +302,10 @@ def check_constraint_batch_equals_online(constraint_factory: ConstraintFactory) 
                                                        np.asarray(b[k], dtype=float), atol=1e-9) for k in a):
                 raise _fail(method, name, f"{s.name}: {what} differ between batch ({dict(a)}) and online "
                             f"({dict(b)})")
-        if list(batch.failures) != list(found.failures):
-            raise _fail(method, name, f"{s.name}: failures differ: batch {batch.failures}, online {found.failures}")
+        for what in ("failures", "warnings"):
+            a, b = list(getattr(batch, what)), list(getattr(found, what))
+            if a != b:
+                raise _fail(method, name, f"{s.name}: {what} differ: batch {a}, online {b}")
 
 
 def check_constraint_reset_reproducible(constraint_factory: ConstraintFactory) -> None:
