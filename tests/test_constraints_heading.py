@@ -15,7 +15,6 @@ from fusionlab import quaternion as quat
 from fusionlab.analysis.metrics import relative_heading_error
 from fusionlab.constraints.base import SensorJoint
 from fusionlab.constraints.heading import (
-    POOR_FIT,
     HingeHeading,
     TwoDofHeading,
     dot_coefficients,
@@ -243,12 +242,13 @@ def test_an_axis_a_little_off_passes_every_window_and_is_warned_about():
     right = HingeHeading().apply(s.imu, offset_inputs(s, HingeHeading()), rate=s.rate, joints=s.joints)
     wrong = HingeHeading().apply(s.imu, offset_inputs(s, HingeHeading()), rate=s.rate,
                                  joints=(_with_axes(j, (tuple(off), j.axes[1])),))
-    limit = HingeHeading().max_residual
-    assert right.warnings == () and right.diagnostics["elbow.median_residual"] < 0.1 * limit
+    method = HingeHeading()
+    assert right.warnings == () and right.diagnostics["elbow.median_residual"] < 0.1 * method.poor_fit_residual
     assert wrong.diagnostics["elbow.windows_used"] == wrong.diagnostics["elbow.windows_rated"]
-    assert POOR_FIT * limit < wrong.diagnostics["elbow.median_residual"] < limit
+    assert method.poor_fit_residual < wrong.diagnostics["elbow.median_residual"] < method.max_residual
     [warning] = wrong.warnings
-    assert warning.startswith("elbow: the joint's axes fit the motion poorly: median window residual 0.026")
+    assert warning == ("elbow: the joint's axes fit the motion poorly: median window residual 0.026, above "
+                       "poor_fit_residual 0.02; check the joint's axes and type")
 
 
 def test_a_wrong_axis_flags_the_run_and_the_table_says_why():

@@ -108,8 +108,8 @@ error against 2.0° uncorrected), but a flexion axis declared 20° off passes en
 windows to be followed (19.6° with the limit, 16.2° with every window accepted;
 ``benchmarks/joint_constraints.py --only failures``). Such a run is not failed but
 warned about (``warnings_``, which ``compare`` turns into a flag of the run) when the
-median residual of the informative windows exceeds :data:`POOR_FIT` of
-``max_residual``: the axes fit the motion poorly.
+median residual of the informative windows exceeds ``poor_fit_residual``: the axes
+fit the motion poorly.
 
 **Stillness hold**. While both sensors' rates stay below ``still_threshold_deg_s``
 (4°/s) for ``still_time`` (3 s), the joint does not move, so any change of the
@@ -169,14 +169,8 @@ INIT_MARGIN = 0.02
 AXIS_MIN_S = 10.0
 #: Seconds between axis-estimation attempts while the axis is not known.
 AXIS_RETRY_S = 2.0
-#: A joint whose informative windows (rated ``min_rating`` or better) have a median RMS
-#: residual above this fraction of ``max_residual`` gets a warning: its axes fit the
-#: motion poorly. Chosen on the training motions (reach, hand to mouth, joint exercise;
-#: MTx errors, trunk 10°/6 s, ``zhou-hu-kf``, 3 seeds): with the true axes the median is
-#: 0.03-0.28 of the limit, with the flexion axis declared 10° off 0.58-0.80, 20° off
-#: 1.12-1.72 (hinge and 2-DoF elbows alike).
-POOR_FIT = 0.4
-#: Fewer informative windows than this say nothing about the fit.
+#: Fewer informative windows than this say nothing about how well the axes fit
+#: (``poor_fit_residual``).
 POOR_FIT_MIN_WINDOWS = 5
 _EZ = np.array([0.0, 0.0, 1.0])
 
@@ -335,13 +329,14 @@ class HeadingCorrection(Constraint):
     max_drift_deg_s: float
     min_rating: float
     max_residual: float
+    poor_fit_residual: float
     still_threshold_deg_s: float
     still_time: float
     initial_offset_deg: float | None
 
     def _set_common(self, window: float, estimation_rate: float, data_rate: float, tau: float,
                     max_drift_deg_s: float, min_rating: float, max_residual: float,
-                    still_threshold_deg_s: float, still_time: float,
+                    poor_fit_residual: float, still_threshold_deg_s: float, still_time: float,
                     initial_offset_deg: float | None) -> None:
         """Keep the parameters every heading method shares (the subclasses' signatures
         list them, so that ``describe`` and the scenario checks see each one)."""
@@ -352,6 +347,7 @@ class HeadingCorrection(Constraint):
         self.max_drift_deg_s = max_drift_deg_s
         self.min_rating = min_rating
         self.max_residual = max_residual
+        self.poor_fit_residual = poor_fit_residual
         self.still_threshold_deg_s = still_threshold_deg_s
         self.still_time = still_time
         self.initial_offset_deg = initial_offset_deg
@@ -364,6 +360,7 @@ class HeadingCorrection(Constraint):
         check_positive("max_drift_deg_s", self.max_drift_deg_s, allow_zero=True)
         check_number("min_rating", self.min_rating, low=0.0, high=1.0)
         check_positive("max_residual", self.max_residual)
+        check_positive("poor_fit_residual", self.poor_fit_residual)
         check_positive("still_threshold_deg_s", self.still_threshold_deg_s, allow_zero=True)
         check_positive("still_time", self.still_time)
         if self.initial_offset_deg is not None:
@@ -550,7 +547,7 @@ class HeadingCorrection(Constraint):
 
     def _report_fit(self) -> None:
         """``<joint>.median_residual`` and a warning for a joint whose axes fit the motion
-        poorly (:data:`POOR_FIT`), for the windows so far."""
+        poorly (above ``poor_fit_residual``), for the windows so far."""
         warnings = []
         for j in self.joints_:
             residuals = self._state[j.name].residuals
@@ -558,11 +555,10 @@ class HeadingCorrection(Constraint):
                 continue
             median = float(np.median(residuals))
             self.diagnostics_[f"{j.name}.median_residual"] = median
-            if len(residuals) >= POOR_FIT_MIN_WINDOWS and median > POOR_FIT * self.max_residual:
+            if len(residuals) >= POOR_FIT_MIN_WINDOWS and median > self.poor_fit_residual:
                 warnings.append(
                     f"{j.name}: the joint's axes fit the motion poorly: median window residual {median:.3f}, "
-                    f"{median / self.max_residual:.2f} of max_residual {self.max_residual:g} (true axes stay below "
-                    f"{POOR_FIT:g} of it in simulation; 10° off about 0.6); check the joint's axes and type")
+                    f"above poor_fit_residual {self.poor_fit_residual:g}; check the joint's axes and type")
         self.warnings_[:] = warnings
 
 
@@ -583,6 +579,15 @@ _COMMON_PARAMS = """
     max_residual:
         Windows whose RMS residual at the optimum exceeds it are ignored
         (dimensionless; default 0.05 for a hinge, 0.1 for a 2-DoF joint).
+    poor_fit_residual:
+        When the median RMS residual of the informative windows (rated
+        ``min_rating`` or better; 5 or more) exceeds it, the run is warned about:
+        the joint's axes fit the motion poorly (default 0.02 for a hinge, 0.04 for
+        a 2-DoF joint). Chosen on the training motions (reach, hand to mouth, joint
+        exercise; MTx errors, trunk 10°/6 s, ``zhou-hu-kf``, 3 seeds): the median is
+        0.002-0.005 (hinge) and 0.007-0.028 (2-DoF) with the true axes, 0.036-0.040
+        and 0.058-0.077 with the flexion axis declared 10° off, 0.081-0.086 and
+        0.112-0.138 20° off.
     still_threshold_deg_s:
         Both sensors' rates below it count as still, deg/s (default 4).
     still_time:
@@ -617,11 +622,11 @@ class HingeHeading(HeadingCorrection):
 
     def __init__(self, window: float = 2.0, estimation_rate: float = 1.0, data_rate: float = 5.0,
                  tau: float = 1.5, max_drift_deg_s: float = 10.0, min_rating: float = 0.4,
-                 max_residual: float = 0.05, still_threshold_deg_s: float = 4.0, still_time: float = 3.0,
-                 initial_offset_deg: float | None = 0.0, estimate_axes: bool = False, axis_method: Literal["gyro", "acc"] = "gyro",
-                 axis_window: float = 60.0):
+                 max_residual: float = 0.05, poor_fit_residual: float = 0.02, still_threshold_deg_s: float = 4.0,
+                 still_time: float = 3.0, initial_offset_deg: float | None = 0.0, estimate_axes: bool = False,
+                 axis_method: Literal["gyro", "acc"] = "gyro", axis_window: float = 60.0):
         self._set_common(window, estimation_rate, data_rate, tau, max_drift_deg_s, min_rating,
-                         max_residual, still_threshold_deg_s, still_time, initial_offset_deg)
+                         max_residual, poor_fit_residual, still_threshold_deg_s, still_time, initial_offset_deg)
         self.estimate_axes = estimate_axes
         self.axis_method = axis_method
         self.axis_window = axis_window
@@ -666,10 +671,11 @@ class TwoDofHeading(HeadingCorrection):
 
     def __init__(self, window: float = 2.0, estimation_rate: float = 1.0, data_rate: float = 5.0,
                  tau: float = 1.5, max_drift_deg_s: float = 10.0, min_rating: float = 0.4,
-                 max_residual: float = 0.1, still_threshold_deg_s: float = 4.0, still_time: float = 3.0,
-                 initial_offset_deg: float | None = 0.0, constraints: Literal["both", "euler", "gyro"] = "both", gyro_weight: float = 0.3):
+                 max_residual: float = 0.1, poor_fit_residual: float = 0.04, still_threshold_deg_s: float = 4.0,
+                 still_time: float = 3.0, initial_offset_deg: float | None = 0.0,
+                 constraints: Literal["both", "euler", "gyro"] = "both", gyro_weight: float = 0.3):
         self._set_common(window, estimation_rate, data_rate, tau, max_drift_deg_s, min_rating,
-                         max_residual, still_threshold_deg_s, still_time, initial_offset_deg)
+                         max_residual, poor_fit_residual, still_threshold_deg_s, still_time, initial_offset_deg)
         self.constraints = constraints
         self.gyro_weight = gyro_weight
         self._check_common()
