@@ -62,3 +62,18 @@ def test_the_lab_template_runs_on_a_lab_folder_and_corrects_the_elbow(lab_folder
     # 1.9° and 2.3° alone, 0.9° and 1.2° corrected, measured
     assert max(value["zhou-hu-kf + 2dof-heading"]) < min(value["zhou-hu-kf"]), value
     assert load_scenario(TEMPLATE).estimators  # the template itself validates
+
+
+def test_the_lab_templates_shoulder_chain_validates_once_uncommented(tmp_path):
+    """The template's commented ball-joint-acc entries, uncommented as its comment says,
+    give every filter alone, with the elbow, the shoulder, and both."""
+    text = TEMPLATE.read_text()
+    block = '# [[constraints]]\n# name = "ball-joint-acc"\n#\n# [[constraints]]\n# name = "2dof-heading"\n' \
+            '# after = "ball-joint-acc"\n'
+    assert block in text
+    path = tmp_path / "shoulder.toml"
+    path.write_text(text.replace(block, "\n".join(line[2:] for line in block.splitlines()) + "\n"))
+    labels = [e.label for e in load_scenario(path).estimators]
+    assert labels[:4] == ["zhou-hu-kf", "zhou-hu-kf + 2dof-heading", "zhou-hu-kf + ball-joint-acc",
+                          "zhou-hu-kf + ball-joint-acc + 2dof-heading"]
+    assert len(labels) == 16
