@@ -303,3 +303,35 @@ def test_error_bars_of_identical_values_draw():
     assert fd["RMS position error (3D)/ci_low"][0, 0] == v
     fd = figures.metric_against_parameter([{**r, "source": "a"} for r in rows], "rms_position", {"a": 1.0})
     assert fd["elbow/ci_high"][0, 0] == v
+
+
+def test_estimators_beyond_ten_get_colours_and_line_styles_of_their_own():
+    from fusionlab.figures import color_for, line_style_for
+
+    styles = {(color_for(i), line_style_for(i)) for i in range(20)}
+    assert len({color_for(i) for i in range(20)}) == 20 and len(styles) == 20
+    assert [line_style_for(i) for i in (0, 9, 10, 19, 20)] == ["-", "-", "--", "--", ":"]
+
+
+def test_legend_columns_fit_the_width_and_fill_the_rows_evenly():
+    from fusionlab.figures import legend_columns
+
+    names = [f"estimator {i:02d}" for i in range(7)]  # 12 characters
+    # a column of 12 characters at 10 pt: (0.55 * 12 + 4.5) * 10 / 72 = 1.54 in
+    assert legend_columns(names, 9.3, 10.0) == 4       # 6 fit, so 2 rows: 4 + 3
+    assert legend_columns(names, 1.0, 10.0) == 1
+    assert legend_columns(names[:3], 9.3, 10.0) == 3
+    assert legend_columns(names, 20.0, 10.0, most=3) == 3
+
+
+def test_error_bar_labels_wrap_a_long_target_name_only_where_it_does_not_fit():
+    metrics = ["rms_angle_x", "rms_angle_y", "rms_angle_z"]
+    rows = [{"estimator": "e", "target": t, "metric": m, "value": 1.0, "unit": "deg"}
+            for t in ("upper_arm", "forearm") for m in metrics]
+    six = figures.error_bars(rows, {"angles": metrics})      # 6 categories in 3.5 in: 0.35 in each
+    [ax] = six.figure.axes
+    assert [t.get_text() for t in ax.get_xticklabels()][:4] == ["upper\narm\nangle x", "upper\narm\nangle y",
+                                                                "upper\narm\nangle z", "forearm\nangle x"]
+    two = figures.error_bars(rows, {"angles": ["rms_angle_x"]})
+    [ax] = two.figure.axes
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["upper arm\nangle x", "forearm\nangle x"]

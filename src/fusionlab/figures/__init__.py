@@ -33,7 +33,7 @@ and their titles state n.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -50,11 +50,18 @@ from ..errors import ParameterError
 DEFAULT_DPI = 150
 #: Colour of the ground truth in every figure.
 TRUTH_COLOR = "black"
-#: Colours given to estimators / conditions in order (matplotlib's tab10).
+#: Colours given to estimators / conditions in order: matplotlib's tab10, then the light
+#: shades of tab20 in the same order, so that a comparison of up to 20 estimators (BROAD's
+#: has 20) gives each its own colour.
 PALETTE: tuple[str, ...] = (
     "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd",
     "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf",
+    "#aec7e8", "#ff9896", "#98df8a", "#ffbb78", "#c5b0d5",
+    "#c49c94", "#f7b6d2", "#c7c7c7", "#dbdb8d", "#9edae5",
 )
+#: Line styles of the successive rounds through :data:`PALETTE` in line plots (the light
+#: shades dashed, so that they read against the white background).
+LINE_STYLES: tuple[str, ...] = ("-", "--", ":", "-.")
 #: PNG file signature.
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: A journal's column and page (two-column) widths, inches (88 mm and 183 mm).
@@ -234,6 +241,25 @@ def mean_ci(values: NDArray[np.float64]) -> tuple[float, float]:
 def color_for(index: int) -> str:
     """The palette colour of the ``index``-th estimator or condition (cycling)."""
     return PALETTE[index % len(PALETTE)]
+
+
+def line_style_for(index: int) -> str:
+    """The line style of the ``index``-th estimator in a line plot: solid for the first ten
+    colours, then dashed (the light shades), dotted, dash-dotted."""
+    return LINE_STYLES[(index // 10) % len(LINE_STYLES)]
+
+
+def legend_columns(labels: Sequence[str], width: float, points: float, *, most: int = 8) -> int:
+    """How many columns a legend of ``labels`` at ``points`` can have across ``width``
+    inches (at most ``most``): a column is its longest label (about 0.55 font sizes per
+    character) plus the handle and the gaps (about 4.5 font sizes). The rows are then
+    filled evenly (7 labels in 6 columns would leave one alone in the second row: 4 + 3)."""
+    if not labels:
+        return 1
+    column = (0.55 * max(len(label) for label in labels) + 4.5) * points / 72.0
+    fit = max(1, min(len(labels), most, int(width // column)))
+    rows = -(-len(labels) // fit)
+    return -(-len(labels) // rows)
 
 
 # The figure modules import FigureData and the helpers above, so they come last.

@@ -16,6 +16,7 @@ from . import (
     Margins,
     color_for,
     legend_below,
+    legend_columns,
     legend_height,
     mean_ci,
     new_figure,
@@ -37,6 +38,9 @@ _UNIT_NAMES = {"deg": "°", "deg/s": "°/s", "1": "1"}
 
 Rows = Iterable[Mapping[str, Any]]
 
+#: Height of one panel's axes, inches.
+PANEL_HEIGHT = 1.1
+
 
 def _short(panel: str) -> str:
     """A panel title short enough for a y axis label at a column's width."""
@@ -45,6 +49,16 @@ def _short(panel: str) -> str:
         if panel.startswith(long):
             return short
     return {"correlation with truth": "correlation"}.get(panel, panel)
+
+
+def _category_label(target: str, metric: str, room: float, points: float) -> str:
+    """The x tick label of a (target, metric) category: the target's name over the
+    metric's, each word of the target on a line of its own when the name is wider than
+    ``room`` inches at ``points`` (about 0.55 font sizes per character)."""
+    name = _TARGET_NAMES.get(target, target)
+    if 0.55 * len(name) * points / 72.0 > room:
+        name = name.replace(" ", "\n")
+    return f"{name}\n{_METRIC_NAMES.get(metric, metric)}"
 
 
 def _rows(rows: Any) -> list[Mapping[str, Any]]:
@@ -204,10 +218,16 @@ def error_bars(
         scope = (" — " + ", ".join(f"{k} {v}" for k, v in where.items())) if where else ""
         title = f"Mean per {group_by}{scope}"
     title = f"{title}\nmean of {n_text}; error bars: 95 % bootstrap CI"
-    legend_cols = min(len(groups), 3)
+    legend_cols = legend_columns(groups, width - 0.1, PAPER_STYLE["legend.fontsize"], most=3)
     tick_pt, label_pt = PAPER_STYLE["xtick.labelsize"], PAPER_STYLE["axes.labelsize"]
-    # above each panel its title, below it two lines of category names
-    above, below = text_height(label_pt) + 0.06, text_height(tick_pt, 2) + 0.18
+    # above each panel its title, below it the category names (two lines, or more where a
+    # target's name is wrapped to fit its share of the width)
+    tick_labels = {}
+    for panel, cats, *_ in panels:
+        room = 0.8 * (width - 0.85) / max(len(cats), 1)
+        tick_labels[panel] = [_category_label(t, m, room, tick_pt) for t, m in cats]
+    lines = max(label.count("\n") + 1 for names in tick_labels.values() for label in names)
+    above, below = text_height(label_pt) + 0.06, text_height(tick_pt, lines) + 0.18
     # y tick labels up to seven characters ("0.0025", "−0.015")
     margins = Margins(left=0.75, right=0.1,
                       top=0.06 + text_height(PAPER_STYLE["figure.titlesize"], 1 + title.count("\n")) + 0.06 + above,
@@ -215,8 +235,9 @@ def error_bars(
                                                    title=True),
                       hspace=below + above)
     with paper_style():
-        fig = new_figure(width, 0.45 + 1.35 * len(panels) + 0.12 * (len(groups) // 4 + 1), margins,
-                         grid=(len(panels), 1))
+        # each panel's axes 1.1 in high, whatever the legend's length takes below them
+        height = margins.top + margins.bottom + len(panels) * PANEL_HEIGHT + (len(panels) - 1) * margins.hspace
+        fig = new_figure(width, height, margins, grid=(len(panels), 1))
         axes = np.atleast_1d(fig.subplots(len(panels), 1, squeeze=False)[:, 0])
         bar_w = 0.8 / len(groups)
         for ax, (panel, cats, mean, low, high, unit) in zip(axes, panels):
@@ -228,7 +249,7 @@ def error_bars(
                 err = np.where(ok, np.maximum([mean[:, g_i] - low[:, g_i], high[:, g_i] - mean[:, g_i]], 0.0), 0.0)
                 ax.bar(offs, mean[:, g_i], bar_w, yerr=err, capsize=1.5, color=color_for(g_i),
                        label=g, error_kw={"elinewidth": 0.6, "ecolor": "0.15", "capthick": 0.6})
-            ax.set_xticks(x, [f"{_TARGET_NAMES.get(t, t)}\n{_METRIC_NAMES.get(m, m)}" for t, m in cats])
+            ax.set_xticks(x, tick_labels[panel])
             ax.axhline(0.0, color="0.3", lw=0.6)
             shown = _UNIT_NAMES.get(unit, unit)
             ax.set_ylabel(f"{_short(panel)} ({shown})" if unit and unit != "1" else _short(panel))

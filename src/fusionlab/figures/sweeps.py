@@ -15,6 +15,7 @@ from . import (
     Margins,
     color_for,
     legend_below,
+    legend_columns,
     legend_height,
     mean_ci,
     new_figure,
@@ -149,7 +150,7 @@ def metric_against_parameter(
     if title is None:
         title = f"{name} against {x_label}"
     title = f"{title}\nmean of {n_text} per point; error bars: 95 % bootstrap CI"
-    legend_cols = min(len(groups), 2)
+    legend_cols = legend_columns(groups, COLUMN_WIDTH - 0.1, PAPER_STYLE["legend.fontsize"], most=3)
     tick_pt, label_pt = PAPER_STYLE["xtick.labelsize"], PAPER_STYLE["axes.labelsize"]
     margins = Margins(left=0.75, right=0.12,
                       top=0.06 + text_height(PAPER_STYLE["figure.titlesize"], 1 + title.count("\n")) + 0.06
@@ -158,7 +159,8 @@ def metric_against_parameter(
                       + legend_height(PAPER_STYLE["legend.fontsize"], -(-len(groups) // legend_cols), title=True),
                       wspace=0.1)
     with paper_style():
-        fig = new_figure(COLUMN_WIDTH, 2.3 + 0.12 * (len(groups) // 2 + 1), margins, grid=(1, len(panel_targets)))
+        # the axes 1.25 in high, whatever the legend's length takes below them
+        fig = new_figure(COLUMN_WIDTH, margins.top + margins.bottom + 1.25, margins, grid=(1, len(panel_targets)))
         axes = np.atleast_1d(fig.subplots(1, len(panel_targets), sharey=True, squeeze=False)[0])
         for ax, t in zip(axes, panel_targets):
             for g_i, g in enumerate(groups):

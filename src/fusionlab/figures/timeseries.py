@@ -16,13 +16,17 @@ from . import (
     Margins,
     color_for,
     legend_below,
+    legend_columns,
     legend_height,
+    line_style_for,
     new_figure,
     suptitle_top,
     text_height,
 )
 
-_AXES = ("x (roll)", "y (pitch)", "z (yaw)")
+#: The y label of each panel: the ZYX Euler angle and the axis it turns about (short
+#: enough for a third of the figure's height).
+_AXES = ("roll, about x", "pitch, about y", "yaw, about z")
 
 
 def _time(time: ArrayLike) -> np.ndarray:
@@ -105,9 +109,8 @@ def orientation_over_time(
 
     labels = ["truth", *estimates]
     # the legend goes below the plots, where no line runs, in as many columns as fit
-    # the figure's width (about 0.07 in per character, small font)
-    per_column = 0.07 * max(len(label) for label in labels) + 0.7
-    ncols = max(1, min(len(labels), 7, int(8.6 // per_column)))
+    # the figure's width (small font: 10 pt / 1.2)
+    ncols = legend_columns(labels, 8.6, 10 / 1.2, most=7)
     legend_rows = -(-len(labels) // ncols)
     # 10 pt type; y tick labels up to "−1000" (unwrapped angles); 12 pt two-line title
     margins = Margins(left=1.05, right=0.25, top=0.06 + text_height(12, 2) + 0.15,
@@ -118,8 +121,9 @@ def orientation_over_time(
         # drawn first (first in the legend) but on top, so it stays visible under many estimators
         ax.plot(t, data["truth"][:, i], color=TRUTH_COLOR, lw=2.0, label="truth", zorder=2.5)
         for j, label in enumerate(estimates):
-            ax.plot(t, data[f"estimate/{label}"][:, i], color=color_for(j), lw=1.2, label=label)
-        ax.set_ylabel(f"angle about {_AXES[i]} (°)")
+            ax.plot(t, data[f"estimate/{label}"][:, i], color=color_for(j), ls=line_style_for(j), lw=1.2,
+                    label=label)
+        ax.set_ylabel(f"{_AXES[i]} (°)")
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time (s)")
     handles, _ = axes[0].get_legend_handles_labels()
