@@ -335,3 +335,15 @@ def test_error_bar_labels_wrap_a_long_target_name_only_where_it_does_not_fit():
     two = figures.error_bars(rows, {"angles": ["rms_angle_x"]})
     [ax] = two.figure.axes
     assert [t.get_text() for t in ax.get_xticklabels()] == ["upper arm\nangle x", "forearm\nangle x"]
+
+
+def test_wrap_label_breaks_a_chain_after_its_plus_signs():
+    from fusionlab.figures import wrap_label
+
+    # 20 characters a line in 1.1 in at 7 pt (0.55 * 7 / 72 in per character), 9 in 0.5 in
+    assert wrap_label("zhou-hu-kf + ball-joint-acc + 2dof-heading", 1.1, 7.0) == \
+        "zhou-hu-kf +\nball-joint-acc +\n2dof-heading"
+    assert wrap_label("zhou-hu-kf", 1.1, 7.0) == "zhou-hu-kf"
+    assert wrap_label("elbow in trunk", 1.1, 7.0) == "elbow in trunk"
+    assert wrap_label("elbow in trunk", 0.5, 7.0) == "elbow in\ntrunk"
+    assert wrap_label("elbow in trunk", 0.3, 7.0) == "elbow\nin\ntrunk"

@@ -348,3 +348,22 @@ def test_every_figure_states_n(arm):
     for f in figs:
         titles = [f.figure.figure.get_suptitle()] + [ax.get_title() for ax in f.figure.figure.axes]
         assert any(re.search(r"\bn = \d", t) for t in titles), (f.stem, titles[0])
+
+
+def test_joint_paths_of_many_estimators_go_on_pages_of_six():
+    """Seven estimators: the paths of the first six on one page, the seventh on a second,
+    each page with the truth and the positions of its own estimators."""
+    names = ["zhou-hu-kf", "strapdown", "ahrs-madgwick", "ahrs-mahony", "ahrs-ekf", "ahrs-complementary"]
+    doc = {**ARM, "sources": ARM["sources"][:1], "scenario": {**ARM["scenario"], "repetitions": 1},
+           "estimators": [{"name": n, "label": n} for n in names]
+           + [{"name": "zhou-hu-kf", "label": "kf-slow", "params": {"acc_noise": 0.08}}]}
+    sc, _ = _run(doc)
+    [trace] = trace_scenario(sc)
+    pages = [f for f in trace_figures(trace, baseline="zhou-hu-kf") if f.kind == "joint_trajectories"]
+    assert [f.stem for f in pages] == ["trajectories__elevation__1of2", "trajectories__elevation__2of2"]
+    first, second = (sorted(k.split("/")[1] for k in p.figure.data if k.startswith("estimate/") and
+                            k.endswith("/wrist")) for p in pages)
+    assert first == sorted(names) and second == ["kf-slow"]
+    assert "estimators 7–7 of 7" in pages[1].figure.figure.get_suptitle()
+    np.testing.assert_array_equal(pages[1].figure["estimate/kf-slow/wrist"],
+                                  trace.estimators["kf-slow"].pose.joint_positions["wrist"])

@@ -249,6 +249,22 @@ def line_style_for(index: int) -> str:
     return LINE_STYLES[(index // 10) % len(LINE_STYLES)]
 
 
+def wrap_label(text: str, width: float, points: float) -> str:
+    """``text`` broken at spaces into lines of at most ``width`` inches at ``points``
+    (about 0.55 font sizes per character; a word longer than a line keeps its own line).
+    Estimator chains (``"zhou-hu-kf + ball-joint-acc + 2dof-heading"``) break after a ``+``."""
+    chars = max(1, int(width / (0.55 * points / 72.0)))
+    lines: list[str] = []
+    for word in text.split(" "):
+        if lines and len(lines[-1]) + 1 + len(word) <= chars:
+            lines[-1] += " " + word
+        elif lines and word == "+":
+            lines[-1] += " +"
+        else:
+            lines.append(word)
+    return "\n".join(lines)
+
+
 def legend_columns(labels: Sequence[str], width: float, points: float, *, most: int = 8) -> int:
     """How many columns a legend of ``labels`` at ``points`` can have across ``width``
     inches (at most ``most``): a column is its longest label (about 0.55 font sizes per

@@ -23,6 +23,7 @@ from . import (
     paper_style,
     suptitle_top,
     text_height,
+    wrap_label,
 )
 
 _TARGET_NAMES = {"upper_arm": "upper arm", "forearm": "forearm", "elbow": "elbow",
@@ -53,11 +54,8 @@ def _short(panel: str) -> str:
 
 def _category_label(target: str, metric: str, room: float, points: float) -> str:
     """The x tick label of a (target, metric) category: the target's name over the
-    metric's, each word of the target on a line of its own when the name is wider than
-    ``room`` inches at ``points`` (about 0.55 font sizes per character)."""
-    name = _TARGET_NAMES.get(target, target)
-    if 0.55 * len(name) * points / 72.0 > room:
-        name = name.replace(" ", "\n")
+    metric's, the name broken into lines of at most ``room`` inches at ``points``."""
+    name = wrap_label(_TARGET_NAMES.get(target, target.replace("_", " ")), room, points)
     return f"{name}\n{_METRIC_NAMES.get(metric, metric)}"
 
 

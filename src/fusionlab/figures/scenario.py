@@ -104,6 +104,10 @@ class ScenarioFigure:
 FigureJob = Callable[[], list[ScenarioFigure]]
 
 
+#: Estimators on one page of joint paths (one column each).
+TRAJECTORY_COLUMNS = 6
+
+
 def file_stem(*parts: str) -> str:
     """``parts`` joined by ``__``, each reduced to letters, digits, ``-``, ``_`` and ``.``."""
     clean = []
@@ -226,13 +230,20 @@ def _pose_figures(trace: Trace, ok: Mapping[str, EstimatorTrace], baseline: str)
               if j in truth.joint_positions and all(j in p.joint_positions for p in poses.values())]
     if not joints:
         return out
-    fd = joint_trajectories(trace.recording.time, truth, poses, joints=joints,
-                            motion=f"{trace.source} ({trace.recording.name})")
-    out.append(ScenarioFigure(
-        file_stem("trajectories", trace.source), fd.name,
-        f"Estimated vs true {' and '.join(joints)} trajectories (Figs. 5/7/8 style): sagittal and "
-        f"horizontal planes and position over time, world ENU, shoulder at the origin; "
-        f"{_trial(trace)}.", fd, trace.source))
+    # small multiples stay readable up to TRAJECTORY_COLUMNS estimators a page; more go on further pages
+    labels = list(poses)
+    pages = [labels[i:i + TRAJECTORY_COLUMNS] for i in range(0, len(labels), TRAJECTORY_COLUMNS)]
+    for number, page in enumerate(pages, start=1):
+        part = "" if len(pages) == 1 else f", estimators {labels.index(page[0]) + 1}–{labels.index(page[-1]) + 1} " \
+                                          f"of {len(labels)}"
+        fd = joint_trajectories(trace.recording.time, truth, {k: poses[k] for k in page}, joints=joints,
+                                motion=f"{trace.source} ({trace.recording.name}){part}")
+        stem = file_stem("trajectories", trace.source) if len(pages) == 1 else \
+            file_stem("trajectories", trace.source, f"{number}of{len(pages)}")
+        out.append(ScenarioFigure(
+            stem, fd.name,
+            f"Estimated vs true {' and '.join(joints)} trajectories (Figs. 5/7/8 style): sagittal and "
+            f"horizontal planes, world ENU, shoulder at the origin{part}; {_trial(trace)}.", fd, trace.source))
 
     label = baseline if baseline in poses else next(iter(poses))
     scored = trace.scored

@@ -18,11 +18,13 @@ from . import (
     Margins,
     color_for,
     legend_below,
+    legend_columns,
     legend_height,
     new_figure,
     paper_style,
     suptitle_top,
     text_height,
+    wrap_label,
 )
 
 _SHORT_AXES = ("x, forward", "y, left", "z, up")
@@ -133,16 +135,23 @@ def joint_trajectories(
     with paper_style():
         # panels of about 1.1-1.6 in, never wider than a page
         panel = min(1.6, (PAGE_WIDTH - 0.9) / n_cols)
-        legend_cols = min(n_cols + 2, 8)
-        legend_rows = -(-(n_cols + 2) // legend_cols)
+        width = 0.9 + panel * n_cols
+        legend_labels = ["truth", "shoulder", *labels]
+        legend_cols = legend_columns(legend_labels, width - 0.2, PAPER_STYLE["legend.fontsize"])
+        legend_rows = -(-len(legend_labels) // legend_cols)
         tick_pt, label_pt = PAPER_STYLE["xtick.labelsize"], PAPER_STYLE["axes.labelsize"]
+        # a long chain ("zhou-hu-kf + ball-joint-acc + 2dof-heading") over several lines above its column
+        titles = [wrap_label(label, panel - 0.05, label_pt) for label in labels]
+        title_lines = max(t.count("\n") + 1 for t in titles)
         # under every row its x tick labels, under the first column's its x label too
         below_axes = text_height(tick_pt) + text_height(label_pt) + 0.12
         margins = Margins(left=0.75, right=0.12,
-                          top=0.06 + text_height(PAPER_STYLE["figure.titlesize"], 3) + text_height(label_pt) + 0.1,
+                          top=0.06 + text_height(PAPER_STYLE["figure.titlesize"], 3)
+                          + text_height(label_pt, title_lines) + 0.1,
                           bottom=below_axes + legend_height(PAPER_STYLE["legend.fontsize"], legend_rows),
                           wspace=0.08, hspace=below_axes + 0.05)
-        fig = new_figure(0.9 + panel * n_cols, 0.95 + (panel + 0.25) * n_rows, margins, grid=(n_rows, n_cols))
+        height = margins.top + margins.bottom + n_rows * panel + (n_rows - 1) * margins.hspace
+        fig = new_figure(width, height, margins, grid=(n_rows, n_cols))
         grid = fig.subplots(n_rows, n_cols, squeeze=False)
         for r, j in enumerate(joints):
             p_true = data[f"truth/{j}"][shown]
@@ -165,7 +174,7 @@ def joint_trajectories(
                     ax.set_aspect("equal", adjustable="box")
                     ax.grid(True, alpha=0.3, lw=0.4)
                     if row == 0:
-                        ax.set_title(label)
+                        ax.set_title(titles[c])
                     if c == 0:
                         ax.set_ylabel(f"{j}, {view.split()[0]}\n{_SHORT_AXES[vert]} (m)")
                         ax.set_xlabel(f"{_SHORT_AXES[h]} (m)")
