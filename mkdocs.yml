@@ -18,8 +18,7 @@ nav:
       - Recording files: recording-format.md
       - Optical motion capture as the reference: optical-reference.md
   - Live MTx sensors:
-      - The live readout: live-mtx.md
-      - Emulator faults, replay and file checks: live-and-replay.md
+      - Live readout, emulator and replay: live-and-replay.md
   - Components and plugins: plugins.md
   - Reproducing Zhou & Hu:
       - Claim by claim: reproduction.md
