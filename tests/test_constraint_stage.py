@@ -3,13 +3,18 @@ the live pipeline (Source → Estimators → Constraints → BodyModel)."""
 
 from __future__ import annotations
 
+import math
+import warnings
+
 import numpy as np
 import pytest
 
 from fusionlab.cli.main import main
+from fusionlab.constraints.heading import HingeHeading
 from fusionlab.constraints.stage import constrain_sensors, sensor_joints, sensor_segments
-from fusionlab.errors import InputDataError, ParameterError, ScenarioError
+from fusionlab.errors import FusionlabWarning, InputDataError, ParameterError, ScenarioError
 from fusionlab.estimators.strapdown import Strapdown
+from fusionlab.estimators.zhou_hu import ZhouHuKF
 from fusionlab.kinematics.joints import Joint, parse_joints
 from fusionlab.kinematics.upper_limb import UpperLimb
 from fusionlab.live import LivePipeline
@@ -212,3 +217,22 @@ def test_plugins_and_describe_know_the_constraint_kind(capsys):
     assert "joints" in out and "(undocumented)" not in out
     assert main(["describe", "upper-limb", "--kind", "constraint"]) == 2
     assert "no constraint is registered as 'upper-limb'" in capsys.readouterr().err
+
+
+def test_a_live_chain_says_at_the_end_that_its_axes_fit_poorly(recording):
+    """The hinge elbow of the joint exercise declared with its axis 20° off: the live
+    chain corrects sample by sample like the batch path, and when the stream ends it
+    warns, naming the chain, as compare flags the run."""
+    tilt = math.radians(20.0)
+    wrong = [[0.0, math.sin(tilt), -math.cos(tilt)], HINGE_AXES[1]]
+    body = UpperLimb(joints={"elbow": {"type": "hinge", "axes": wrong}})
+    pipe = LivePipeline({"kf": ZhouHuKF()}, body, static_seconds=2.0, constraints={"hinge": [HingeHeading()]})
+    with pytest.warns(FusionlabWarning) as caught:
+        frames = list(pipe.run(_stream(recording)))
+    lines = [str(w.message) for w in caught if "fit the motion poorly" in str(w.message)]
+    assert len(lines) == 1 and lines[0].startswith("kf + hinge: elbow: the joint's axes fit the motion poorly")
+    right = LivePipeline({"kf": ZhouHuKF()}, UpperLimb(joints={"elbow": {"type": "hinge", "axes": HINGE_AXES}}),
+                         static_seconds=2.0, constraints={"hinge": [HingeHeading()]})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FusionlabWarning)
+        assert len(list(right.run(_stream(recording)))) == len(frames)

@@ -34,7 +34,10 @@ estimator and the body model, as an extra "estimator" labelled
 ``"<estimator> + <chain>"`` with its own body model — as the runner does in batch
 (:func:`fusionlab.constraints.stage.constrain_sensors`). The methods are reset with
 the body model's joints when the still period completes and see every sample from
-the first.
+the first. When the stream ends, what a chain doubts or could not do over the whole
+run (its methods' ``warnings`` and ``failures``: declared axes that fit the motion
+poorly, an axis never identified) is warned about (:class:`~fusionlab.errors.FusionlabWarning`,
+naming the chain), so the summary lists it; a run stopped early does not get it.
 
 Frames: while the still period is being collected, each sample yields a frame with
 ``phase == "calibrating"`` (no estimates yet, ``calibration_progress`` in [0, 1]).
@@ -70,7 +73,7 @@ from numpy.typing import NDArray
 from . import quaternion as quat
 from .calibration import StillCheck, StillPeriodWarning, check_still, static_orientation
 from .constraints.base import Constraint
-from .errors import FusionlabError, InputDataError, ParameterError
+from .errors import FusionlabError, FusionlabWarning, InputDataError, ParameterError
 from .estimators.base import Estimator
 from .kinematics.base import BodyModel
 from .recording import ImuData
@@ -406,6 +409,7 @@ class LivePipeline:
             yield self._running_frame(sample, self._estimate(sample))
         if not calibrated and buffer:
             yield from self._calibrate(buffer)
+        self._report_constraints()
 
     __call__ = run
 
@@ -582,6 +586,19 @@ class LivePipeline:
                     self._fail(label, 0, f"constraint reset: {_reason(exc)}")
                     continue
                 self._chains[label] = (est_label, methods)
+
+    def _report_constraints(self) -> None:
+        """At the end of the stream: what each constraint chain doubts or could not do
+        over the whole run (:attr:`~fusionlab.constraints.ConstraintResult.warnings` and
+        ``failures``, such as declared axes that fit the motion poorly), as warnings
+        naming the chain, so that the summary lists them."""
+        for label, (_, methods) in self._chains.items():
+            for m in methods:
+                result = m.result()
+                for line in result.warnings:
+                    warnings.warn(f"{label}: {line}", FusionlabWarning, stacklevel=2)
+                for line in result.failures:
+                    warnings.warn(f"{label}: not corrected: {line}", FusionlabWarning, stacklevel=2)
 
     def _check_still(self, sensor: str, imu: ImuData, counter: int) -> None:
         check = self.still_checks[sensor] = check_still(imu.gyr, imu.acc)
