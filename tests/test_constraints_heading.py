@@ -219,15 +219,22 @@ def test_a_still_arm_holds_the_relative_heading():
     assert np.allclose(np.diff(offset), -2.0 / s.rate, atol=1e-6)
 
 
-def test_windows_of_a_wrong_axis_are_rejected():
-    """An axis 30° off makes the residual exceed max_residual: most windows are ignored,
-    so the correction does not follow a wrong constraint."""
+def _hinge_with_axis_off(degrees: float):
+    """``hinge-heading`` on the hinge test signal with its declared axis, and with the
+    parent-side axis turned ``degrees`` about the sensor's x: (right, wrong) results."""
     s = chain_signal("hinge")
     j = s.joints[0]
-    off = quat.rotate(quat.from_rotvec([math.radians(30.0), 0.0, 0.0]), np.asarray(j.axes[0]))
+    off = quat.rotate(quat.from_rotvec([math.radians(degrees), 0.0, 0.0]), np.asarray(j.axes[0]))
     right = HingeHeading().apply(s.imu, offset_inputs(s, HingeHeading()), rate=s.rate, joints=s.joints)
     wrong = HingeHeading().apply(s.imu, offset_inputs(s, HingeHeading()), rate=s.rate,
                                  joints=(_with_axes(j, (tuple(off), j.axes[1])),))
+    return right, wrong
+
+
+def test_windows_of_a_wrong_axis_are_rejected():
+    """An axis 30° off makes the residual exceed max_residual: most windows are ignored,
+    so the correction does not follow a wrong constraint."""
+    right, wrong = _hinge_with_axis_off(30.0)
     assert right.diagnostics["elbow.windows_used"] == right.diagnostics["elbow.windows_rated"]
     assert wrong.diagnostics["elbow.windows_used"] < 0.3 * wrong.diagnostics["elbow.windows_rated"]
     assert np.median(wrong.series["elbow.residual"]) > HingeHeading().max_residual
@@ -236,12 +243,7 @@ def test_windows_of_a_wrong_axis_are_rejected():
 def test_an_axis_a_little_off_passes_every_window_and_is_warned_about():
     """An axis 10° off keeps every window's residual under max_residual, so the
     correction follows it; the median residual of the windows gives it away."""
-    s = chain_signal("hinge")
-    j = s.joints[0]
-    off = quat.rotate(quat.from_rotvec([math.radians(10.0), 0.0, 0.0]), np.asarray(j.axes[0]))
-    right = HingeHeading().apply(s.imu, offset_inputs(s, HingeHeading()), rate=s.rate, joints=s.joints)
-    wrong = HingeHeading().apply(s.imu, offset_inputs(s, HingeHeading()), rate=s.rate,
-                                 joints=(_with_axes(j, (tuple(off), j.axes[1])),))
+    right, wrong = _hinge_with_axis_off(10.0)
     method = HingeHeading()
     assert right.warnings == () and right.diagnostics["elbow.median_residual"] < 0.1 * method.poor_fit_residual
     assert wrong.diagnostics["elbow.windows_used"] == wrong.diagnostics["elbow.windows_rated"]
