@@ -253,9 +253,16 @@ def test_recordings_are_pulled_lazily_and_released(registry, executor):
         ahead.append(CountingSource.pulled - consumed)
         live.append(CountingSource.live())
     assert consumed == 16 and CountingSource.pulled == 16
-    # never the whole sweep: at most `limit` runs in flight plus the one being produced
+    # never the whole sweep in memory: at most `limit` runs in flight plus the one being produced
     assert max(live) <= limit + 1, live
-    assert ahead[0] <= limit + 1, ahead
+    if executor.in_process:
+        # serial: each recording is pulled when its run starts
+        assert max(ahead) <= limit, ahead
+    # With worker processes, how far the pulls run ahead of the results yielded is not
+    # bounded by `limit`: results come out in plan order, and runs that finish behind a
+    # slower first one wait for it (their recordings already released) while new ones
+    # start. It depends on the machine's speed (a loaded CI run saw 6 before the first
+    # result), so it is not asserted; the recordings alive are (above).
 
 
 class _Boom(Exception):
