@@ -210,7 +210,7 @@ def test_a_worker_that_dies_gives_failed_outcomes_not_a_crash(registry):
     out = _run(registry, ProcessExecutor(2), doc)
     assert len(out) == 2
     assert all(o[6] is not None and o[6].startswith("worker failed:") and "BrokenProcessPool" in o[6]
-               for o in out)
+               for o in out), [o[6] for o in out]
 
 
 def test_a_registry_that_cannot_travel_is_refused_clearly(registry):
