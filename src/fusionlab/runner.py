@@ -681,12 +681,12 @@ def _run_one(job: _Job, run: _RunKey, recording: Recording) -> RunOutcome:
         sensor_q, corrections = constrain_sensors(constraints, recording, sensor_q, body)
         metrics = evaluate_run(recording, sensor_q, body, alignment=job.alignment,
                                segment_calibration=job.segment_calibration)
-        if corrections:
-            metrics += constraint_metrics(recording, corrections, body.joint_definitions())  # type: ignore[union-attr]
         diag, flags = diagnostic_metrics(recording, reported, body)
         flags += growth_flag(recording, sensor_q, body)
         if corrections:
-            flags += constraint_flags(corrections, body.joint_definitions())  # type: ignore[union-attr]
+            definitions = body.joint_definitions()  # type: ignore[union-attr]
+            metrics += constraint_metrics(recording, corrections, definitions)
+            flags += constraint_flags(corrections, definitions)
     except Exception as exc:  # noqa: BLE001 - reported in the table, never fatal
         return failed(describe_error(exc))
     metrics = included(metrics, job.metrics)

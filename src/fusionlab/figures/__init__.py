@@ -62,6 +62,8 @@ PALETTE: tuple[str, ...] = (
 #: Line styles of the successive rounds through :data:`PALETTE` in line plots (the light
 #: shades dashed, so that they read against the white background).
 LINE_STYLES: tuple[str, ...] = ("-", "--", ":", "-.")
+#: Mean width of a character of label text, in font sizes (for legends and wrapped labels).
+CHAR_WIDTH = 0.55
 #: PNG file signature.
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: A journal's column and page (two-column) widths, inches (88 mm and 183 mm).
@@ -251,9 +253,9 @@ def line_style_for(index: int) -> str:
 
 def wrap_label(text: str, width: float, points: float) -> str:
     """``text`` broken at spaces into lines of at most ``width`` inches at ``points``
-    (about 0.55 font sizes per character; a word longer than a line keeps its own line).
+    (:data:`CHAR_WIDTH` font sizes per character; a word longer than a line keeps its own line).
     Estimator chains (``"zhou-hu-kf + ball-joint-acc + 2dof-heading"``) break after a ``+``."""
-    chars = max(1, int(width / (0.55 * points / 72.0)))
+    chars = max(1, int(width / (CHAR_WIDTH * points / 72.0)))
     lines: list[str] = []
     for word in text.split(" "):
         if lines and len(lines[-1]) + 1 + len(word) <= chars:
@@ -267,12 +269,12 @@ def wrap_label(text: str, width: float, points: float) -> str:
 
 def legend_columns(labels: Sequence[str], width: float, points: float, *, most: int = 8) -> int:
     """How many columns a legend of ``labels`` at ``points`` can have across ``width``
-    inches (at most ``most``): a column is its longest label (about 0.55 font sizes per
+    inches (at most ``most``): a column is its longest label (:data:`CHAR_WIDTH` font sizes per
     character) plus the handle and the gaps (about 4.5 font sizes). The rows are then
     filled evenly (7 labels in 6 columns would leave one alone in the second row: 4 + 3)."""
     if not labels:
         return 1
-    column = (0.55 * max(len(label) for label in labels) + 4.5) * points / 72.0
+    column = (CHAR_WIDTH * max(len(label) for label in labels) + 4.5) * points / 72.0
     fit = max(1, min(len(labels), most, int(width // column)))
     rows = -(-len(labels) // fit)
     return -(-len(labels) // rows)

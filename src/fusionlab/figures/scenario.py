@@ -234,8 +234,8 @@ def _pose_figures(trace: Trace, ok: Mapping[str, EstimatorTrace], baseline: str)
     labels = list(poses)
     pages = [labels[i:i + TRAJECTORY_COLUMNS] for i in range(0, len(labels), TRAJECTORY_COLUMNS)]
     for number, page in enumerate(pages, start=1):
-        part = "" if len(pages) == 1 else f", estimators {labels.index(page[0]) + 1}–{labels.index(page[-1]) + 1} " \
-                                          f"of {len(labels)}"
+        first = (number - 1) * TRAJECTORY_COLUMNS + 1
+        part = "" if len(pages) == 1 else f", estimators {first}–{first + len(page) - 1} of {len(labels)}"
         fd = joint_trajectories(trace.recording.time, truth, {k: poses[k] for k in page}, joints=joints,
                                 motion=f"{trace.source} ({trace.recording.name}){part}")
         stem = file_stem("trajectories", trace.source) if len(pages) == 1 else \
