@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import multiprocessing
 import os
 import sys
 import weakref
@@ -170,7 +171,7 @@ def test_process_pool_of_two_gives_the_serial_outcomes(serial, pool2):
 
 def test_workers_that_import_everything_afresh_agree(registry, serial):
     # "forkserver" is what a multi-threaded caller gets (and "spawn" is much the same)
-    if "forkserver" not in __import__("multiprocessing").get_all_start_methods():
+    if "forkserver" not in multiprocessing.get_all_start_methods():
         pytest.skip("no forkserver here")
     assert _run(registry, ProcessExecutor(2, start_method="forkserver")) == serial
 
@@ -204,10 +205,25 @@ def test_an_exception_in_a_worker_fails_that_run_only(pool2):
     assert all(o[6] is None and o[-1] for o in good)
 
 
-def test_a_worker_that_dies_gives_failed_outcomes_not_a_crash(registry):
+START_METHODS = [m for m in ("fork", "forkserver", "spawn") if m in multiprocessing.get_all_start_methods()]
+
+
+@pytest.mark.parametrize("method", START_METHODS)
+def test_every_worker_is_running_once_the_pool_has_started(method):
+    # a worker started on demand, while another dies, made a submit fail with OSError
+    before = set(multiprocessing.active_children())
+    with ProcessExecutor(2, start_method=method) as ex:
+        workers = set(multiprocessing.active_children()) - before
+        assert len(workers) == 2 and all(p.is_alive() for p in workers)
+        assert ex.submit(os.getpid).result() in {p.pid for p in workers}
+    assert not any(p.is_alive() for p in workers)
+
+
+@pytest.mark.parametrize("method", START_METHODS)
+def test_a_worker_that_dies_gives_failed_outcomes_not_a_crash(registry, method):
     doc = {"scenario": DOC["scenario"], "sources": DOC["sources"][:1],
            "estimators": [{"name": "crashing"}]}
-    out = _run(registry, ProcessExecutor(2), doc)
+    out = _run(registry, ProcessExecutor(2, start_method=method), doc)
     assert len(out) == 2
     assert all(o[6] is not None and o[6].startswith("worker failed:") and "BrokenProcessPool" in o[6]
                for o in out), [o[6] for o in out]

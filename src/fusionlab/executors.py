@@ -44,7 +44,7 @@ from concurrent.futures import wait as wait_futures
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Self
 
-from .errors import ParameterError
+from .errors import FusionlabError, ParameterError
 
 __all__ = [
     "EXECUTOR_SPECS",
@@ -204,10 +204,24 @@ class SerialExecutor(Executor):
         return "serial"
 
 
-def _ignore_sigint() -> None:
+#: Seconds :meth:`ProcessExecutor.start` waits for every worker to be up (a loaded
+#: machine starts a worker that imports numpy and scipy in a few seconds).
+WORKER_START_TIMEOUT = 300.0
+
+_start_barrier: Any = None  # in a worker: the barrier its pool's start-up tasks meet at
+
+
+def _start_worker(barrier: Any) -> None:
     # Ctrl-C reaches the whole process group: only the parent handles it (it cancels
     # the pending runs and keeps the finished ones); workers must not die mid-task.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    global _start_barrier
+    _start_barrier = barrier
+
+
+def _meet_the_other_workers(timeout: float) -> None:
+    """A start-up task: returns once one such task runs in every worker of the pool."""
+    _start_barrier.wait(timeout)
 
 
 class ProcessExecutor(Executor):
@@ -228,7 +242,9 @@ class ProcessExecutor(Executor):
 
     Tasks: :attr:`Executor.task_granularity` ``"auto"``.
 
-    The workers ignore SIGINT: Ctrl-C is handled by the caller, which cancels what
+    :meth:`start` returns once every worker is running (at most
+    :data:`WORKER_START_TIMEOUT` seconds), whatever the start method: no worker
+    starts while tasks run. The workers ignore SIGINT: Ctrl-C is handled by the caller, which cancels what
     is queued (:meth:`shutdown` with ``cancel=True`` also stops running tasks).
     """
 
@@ -267,12 +283,27 @@ class ProcessExecutor(Executor):
             # the server imports these once and every worker forks from it (only the
             # first forkserver of a process takes the list)
             ctx.set_forkserver_preload(sorted(m for m in sys.modules if m.startswith("fusionlab")))
-        self._pool = ProcessPoolExecutor(max_workers=self._workers, mp_context=ctx,
-                                         initializer=_ignore_sigint)
-        if self.start_method == "fork":
-            # fork every worker now, while this process has a single thread
-            # (ProcessPoolExecutor forks them all at the first submit)
-            self._pool.submit(int).result()
+        pool = ProcessPoolExecutor(max_workers=self._workers, mp_context=ctx,
+                                   initializer=_start_worker, initargs=(ctx.Barrier(self._workers),))
+        # Start every worker now: with "fork", while this process has a single thread;
+        # with the other methods the pool would start them one by one as tasks arrive,
+        # and a start that overlaps a dying worker fails the submit with an OSError
+        # instead of BrokenProcessPool (CPython 3.11 closes the task queue under it).
+        # The start-up tasks wait for each other, so each of them holds its own worker.
+        starts = [pool.submit(_meet_the_other_workers, WORKER_START_TIMEOUT) for _ in range(self._workers)]
+        try:
+            for f in starts:
+                f.result()
+        except threading.BrokenBarrierError as exc:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise FusionlabError(
+                f"the process executor's {self._workers} workers did not all start within "
+                f"{WORKER_START_TIMEOUT:.0f} s", where="executor",
+                hint="use fewer workers (--workers) or the serial executor") from exc
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        self._pool = pool
 
     def _shutdown(self, cancel: bool) -> None:
         pool, self._pool = self._pool, None
