@@ -244,8 +244,8 @@ class ProcessExecutor(Executor):
 
     :meth:`start` returns once every worker is running (at most
     :data:`WORKER_START_TIMEOUT` seconds), whatever the start method: no worker
-    starts while tasks run. The workers ignore SIGINT: Ctrl-C is handled by the caller, which cancels what
-    is queued (:meth:`shutdown` with ``cancel=True`` also stops running tasks).
+    starts while tasks run. The workers ignore SIGINT: Ctrl-C is handled by the
+    caller, which cancels what is queued (:meth:`shutdown` with ``cancel=True`` also stops running tasks).
     """
 
     task_granularity = "auto"
@@ -294,14 +294,13 @@ class ProcessExecutor(Executor):
         try:
             for f in starts:
                 f.result()
-        except threading.BrokenBarrierError as exc:
+        except BaseException as exc:
             pool.shutdown(wait=False, cancel_futures=True)
-            raise FusionlabError(
-                f"the process executor's {self._workers} workers did not all start within "
-                f"{WORKER_START_TIMEOUT:.0f} s", where="executor",
-                hint="use fewer workers (--workers) or the serial executor") from exc
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
+            if isinstance(exc, threading.BrokenBarrierError):
+                raise FusionlabError(
+                    f"the process executor's {self._workers} workers did not all start within "
+                    f"{WORKER_START_TIMEOUT:.0f} s", where="executor",
+                    hint="use fewer workers (--workers) or the serial executor") from exc
             raise
         self._pool = pool
 
